@@ -14,7 +14,7 @@ use postura_sqp::{Args, Function, JacobianSpace, VariableId};
 /// [t, vec(R)], a Rotation vec(R), column-major) and writes the output value and, when
 /// asked, its Jacobian: one row per output *delta* coordinate (1 for a Scalar, 3 for a
 /// Coordinate or a Rotation, 6 = (dt, w) for a Transformation, n for an Array; for
-/// rotations, w is the spatial angular velocity, dR = [w]× R) and, per input in order,
+/// rotations, w is the spatial angular velocity, dR = \[w\]× R) and, per input in order,
 /// either the input's delta columns ([`InputMode::Delta`]) or the input variable's
 /// tangent columns ([`InputMode::VariableTangent`]). The Jacobian is zeroed before the
 /// call. `evaluate` must not allocate in steady state.
@@ -50,6 +50,12 @@ pub enum InputMode {
 /// share its user function nodes on variables (e.g. a robot body pose T_i(q)): those
 /// are evaluated once per iterate for all of them (cached until a variable value
 /// changes); the cheap geometric operations are recomputed by each function.
+///
+/// Evaluating a function that contains user function nodes sets the graph's values of its
+/// variables (the cache is keyed on them) under the graph's lock; a function made only of
+/// geometric operations is evaluated from its arguments alone, without locking the graph
+/// (so such functions evaluate in parallel) and leaves the graph's values as they are. To
+/// inspect expressions at a point (e.g. a solution), set it with [`Variable::set_value`].
 pub struct GraphFunction {
     ctx: Context,
     name: String,
@@ -59,6 +65,8 @@ pub struct GraphFunction {
     /// Problem variable ids, in argument order.
     ids: Vec<VariableId>,
     tape: Tape,
+    /// Whether the tape evaluates user function nodes (then it runs under the graph lock).
+    user: bool,
     linear: bool,
 }
 
@@ -77,6 +85,7 @@ impl GraphFunction {
             rows,
             vars,
             ids,
+            user: tape.has_user(),
             tape,
             linear: false,
         }
@@ -88,7 +97,8 @@ impl GraphFunction {
     }
 
     /// Number of instructions executed per iterate: constants are folded away, parts of
-    /// transformations and slices are views, stack parts are computed in place.
+    /// transformations and slices are views, stack parts are computed in place, and
+    /// consecutive fused dot products on one pose are one instruction.
     pub fn evaluated_nodes(&self) -> usize {
         self.tape.len()
     }
@@ -127,15 +137,20 @@ impl Function for GraphFunction {
         value: &mut [f64],
         jacobian: Option<DMatrixViewMut<'_, f64>>,
     ) {
-        let mut g = self.ctx.lock();
-        for (k, &v) in self.vars.iter().enumerate() {
-            g.set_var(v, args.get(k));
+        if self.user {
+            // The user nodes' shared cache is keyed on the graph's variable values.
+            let mut g = self.ctx.lock();
+            for (k, &v) in self.vars.iter().enumerate() {
+                g.set_var(v, args.get(k));
+            }
+            self.tape.run_args(Some(&mut g), &args, jacobian);
+        } else {
+            // Only geometry: evaluated from the arguments alone, without the graph.
+            self.tape.run_args(None, &args, jacobian);
         }
-        self.tape.run(&mut g, jacobian.is_some());
-        drop(g);
-        value.copy_from_slice(self.tape.value());
-        if let Some(j) = jacobian {
-            self.tape.write_jacobian(j);
+        debug_assert_eq!(value.len(), self.rows);
+        for (d, v) in value.iter_mut().zip(self.tape.value()) {
+            *d = *v;
         }
     }
 }

@@ -10,8 +10,10 @@
 //! pose q ↦ T_i(q), torques). Values and derivatives with respect to any variable are
 //! propagated forward by the chain rule, in the variables' tangent spaces
 //! (d e(v ⊕ z)/dz at z = 0). Each SQP function is compiled once into a flat tape of
-//! fixed-size kernels (structural zeros skipped, rigid attachments and unit axes
-//! specialised, parts of transformations read in place); evaluation allocates nothing,
+//! fixed-size kernels (structural zeros skipped, parts of transformations read in place;
+//! rigid attachments to a pose — frames fixed on a body, their origins and axes — keep
+//! their Jacobian in closed form, fused into the dot products that consume them and
+//! written straight into the function's Jacobian); evaluation allocates nothing,
 //! and user function nodes on variables are evaluated once per iterate for all the
 //! functions that share them.
 //!

@@ -2,10 +2,16 @@
 //! output depends on are flattened, once, into a tape of instructions with resolved
 //! offsets into a private workspace, and evaluated by straight-line fixed-size kernels.
 //!
-//! - Jacobian columns are the *deltas* of the function's variables — (dt, w) for a pose,
-//!   w for a rotation, dx for a unit vector, dx for R^n — so that a variable leaf's
-//!   Jacobian is the identity, written once at compile time; the conversion to tangent
-//!   coordinates (w = R z_ω, dx = (I − xxᵀ) z) is applied once, to the output.
+//! - Jacobian columns are the tangent coordinates of the function's variables, and rows
+//!   the *deltas* of the nodes ((dt, w) for a Transformation, w for a Rotation with
+//!   dR = [w]× R): a pose variable's leaf Jacobian is [I 0; 0 R] (w = R z_ω), a rotation's
+//!   R, written only if a generic kernel reads it; a unit vector's delta columns dx are
+//!   converted once, at the output (dx = (I − xxᵀ) z).
+//! - Rigid attachments to a pose (frames fixed on a body, their origins and axes) keep
+//!   their Jacobian in closed form relative to that pose ([`Form`]), fused into the dot
+//!   products that consume them (the planar contact of eq. 25 is 4 such dot products);
+//!   a dot product that is a row of the output is written straight into the function's
+//!   Jacobian, the other rows are copied from the workspace.
 //! - Every node's Jacobian is a dense block of the workspace (delta rows × all the
 //!   function's columns, with a leading dimension) whose structural non-zeros lie, per row
 //!   group (the t and w rows of a Transformation, all rows otherwise), in a known column
@@ -64,9 +70,6 @@ struct Opd {
     j: usize,
     ld: usize,
     h: [Hull; 2],
-    /// Whether the block of a row group is the identity on its hull (variable leaves and
-    /// what is rigidly attached to them): written once at compile time, never at run time.
-    id: [bool; 2],
 }
 
 impl Opd {
@@ -75,18 +78,149 @@ impl Opd {
     }
 }
 
+/// The pose `B` a closed-form Jacobian is relative to.
+#[derive(Clone, Copy, Debug)]
+enum Base {
+    /// A pose variable (or rotation variable, `t` empty) of rotation R (value offset `r`):
+    /// J_t = I on the columns `t`, J_w = R on the columns `w`, each 3 wide.
+    Var { t: Hull, w: Hull, r: usize },
+    /// A Transformation node whose 6-row Jacobian is in the workspace (e.g. a robot body
+    /// pose q ↦ T(q)).
+    Dense(Opd),
+}
+
+impl Base {
+    fn same(&self, o: &Base) -> bool {
+        match (self, o) {
+            (
+                Base::Var { t, w, r },
+                Base::Var {
+                    t: t2,
+                    w: w2,
+                    r: r2,
+                },
+            ) => t == t2 && w == w2 && r == r2,
+            (Base::Dense(a), Base::Dense(b)) => a.j == b.j && a.ld == b.ld,
+            _ => false,
+        }
+    }
+    /// Columns of the t rows and of the w rows of B's Jacobian.
+    fn hulls(&self) -> [Hull; 2] {
+        match self {
+            Base::Var { t, w, .. } => [*t, *w],
+            Base::Dense(b) => b.h,
+        }
+    }
+}
+
+/// A Jacobian known in closed form relative to a base pose B of Jacobian rows (J_t; J_w):
+/// the rigid attachments of Sec. IV-A (a frame fixed on a body, its origin, its axes, and
+/// constant offsets of those). Column-wise, for
+/// - a Coordinate: J = α J_t + β J_w × arm (e.g. a point at lever arm `arm` from B's
+///   origin: α = β = 1; a vector v fixed in B: α = 0, β = 1, arm = v),
+/// - a Transformation: t rows as a Coordinate (α = 1), w rows J_w,
+/// - a Rotation: J_w.
+///
+/// `arm` is a value offset in the workspace, meaningful when β ≠ 0. The Jacobian block is
+/// only written (*materialised*) when an instruction that is not form-aware reads it.
+#[derive(Clone, Copy, Debug)]
+struct Form {
+    base: Base,
+    alpha: f64,
+    beta: f64,
+    arm: usize,
+}
+
+impl Form {
+    /// Hull of the Coordinate (or t rows) Jacobian.
+    fn hull(&self) -> Hull {
+        let [ht, hw] = self.base.hulls();
+        let t = if self.alpha != 0.0 { ht } else { Hull::EMPTY };
+        let w = if self.beta != 0.0 { hw } else { Hull::EMPTY };
+        t.union(w)
+    }
+    fn scaled(&self, s: f64) -> Form {
+        Form {
+            alpha: self.alpha * s,
+            beta: self.beta * s,
+            ..*self
+        }
+    }
+}
+
+/// The coefficients of one operand of a fused dot product: its Jacobian is
+/// α J_t + β J_w × arm relative to the common base (α = β = 0 for a constant).
+#[derive(Clone, Copy, Debug)]
+struct Coef {
+    alpha: f64,
+    beta: f64,
+    arm: usize,
+}
+
+/// One dot product of a `DotGroup`: value offsets of the operands and of the output, the
+/// output's Jacobian row (offset and leading dimension) and hull, and which of the t and
+/// w parts are structurally non-zero.
+#[derive(Clone, Copy, Debug)]
+struct DotItem {
+    a: usize,
+    fa: Coef,
+    b: usize,
+    fb: Coef,
+    v: usize,
+    j: usize,
+    ld: usize,
+    hull: Hull,
+    has_t: bool,
+    has_w: bool,
+    /// Row of the function's Jacobian it is, when written there directly ([`NO_ROW`]
+    /// otherwise).
+    row: usize,
+    /// Whether `a` is a constant and `b` a vector fixed in the base (α = 0, β = 1,
+    /// arm = b): then ∂/∂t = 0 and ∂/∂w = b × a (a unit axis against a constant direction,
+    /// three of the four rows of eq. 25).
+    axis: bool,
+}
+
+/// No direct output row.
+const NO_ROW: usize = usize::MAX;
+
+/// The function's Jacobian, written in place by the kernels of its direct rows: element
+/// (r, c) at `p + r rs + c cs`, shape checked against the tape's.
+#[derive(Clone, Copy)]
+struct Dst {
+    p: *mut f64,
+    rs: usize,
+    cs: usize,
+}
+
+impl Dst {
+    #[inline(always)]
+    fn put(&self, r: usize, c: usize, v: f64) {
+        // SAFETY: `Dst` is only made by `Tape::run_args` from a view of the tape's shape;
+        // direct rows are < rows and their columns < ncols (`Tape::validate`).
+        unsafe { *self.p.add(r * self.rs + c * self.cs) = v }
+    }
+}
+
+/// Whether a node's Jacobian block still has to be written before a generic kernel reads
+/// it (only nodes with a [`Form`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum Pending {
+    #[default]
+    No,
+    /// Its own block, from its form.
+    Own,
+    /// A view into the block of this node.
+    Parent(usize),
+}
+
 #[inline(always)]
 fn put(o: &Opd, r0: usize, c: usize) -> usize {
     o.j + c * o.ld + r0
 }
 
+#[derive(Debug)]
 enum Ins {
-    /// Copies a variable's value from the graph.
-    LoadVar {
-        src: usize,
-        dst: usize,
-        n: usize,
-    },
     /// o = sa a + sb b (b optional): Add, Sub, Neg, ScaleConst, copies; `nv` values,
     /// `nj` Jacobian rows.
     Lin {
@@ -149,29 +283,55 @@ enum Ins {
         b: Opd,
         o: Opd,
     },
-    /// `a` ∘ constant `b`, a's w rows the identity (written at compile time, as the t
-    /// rows' identity block when `t_id`): only the block w × (R_a t_b) is computed.
-    ComposeConst {
+    /// `a` ∘ constant `b` for `a` with a [`Form`] (value only): also the new lever arm
+    /// `arm` = arm_a + R_a t_b (arm_a when `has_arm`, else 0).
+    ComposeArm {
         a: Opd,
         b: Opd,
         o: Opd,
-        t_id: bool,
+        arm_a: usize,
+        has_arm: bool,
+        arm: usize,
     },
-    /// `a` applied to a constant point, a's w rows the identity.
-    ApplyConst {
+    /// `a` applied to a constant point for `a` with a [`Form`] (value only): also the new
+    /// lever arm as in `ComposeArm`.
+    ApplyArm {
         a: Opd,
         p: Opd,
         o: Opd,
-        t_id: bool,
+        arm_a: usize,
+        has_arm: bool,
+        arm: usize,
     },
-    /// R v for a constant v (the unit axis `axis` < 3: a column of R), R's delta the
-    /// identity: the Jacobian is [e_k × Rv]_k.
-    RotateId {
+    /// R v for a constant v (value only; `axis` < 3 when v is that unit axis).
+    RotVal {
         a: Opd,
         r0: usize,
         v: Opd,
         o: Opd,
         axis: usize,
+    },
+    /// Consecutive dot products a · b of operands in closed form on the same base (fused:
+    /// value and the 6 partial derivatives with respect to the base delta, written to the
+    /// output's columns in tangent coordinates, through B's Jacobian for a dense base).
+    DotGroup {
+        base: Base,
+        items: Box<[DotItem]>,
+    },
+    /// Rows r0..r0 + 3, columns lo..lo + 3 of `o`'s Jacobian set to the rotation at value
+    /// offset `r` (the w rows of a pose or rotation variable's leaf).
+    CopyRot {
+        r: usize,
+        o: Opd,
+        r0: usize,
+        lo: usize,
+    },
+    /// Writes rows r0..r0 + 3 of `o`'s Jacobian from a Coordinate form (the α part of a
+    /// variable base is written at compile time).
+    Materialise {
+        f: Form,
+        o: Opd,
+        r0: usize,
     },
     TfInverse {
         a: Opd,
@@ -190,6 +350,7 @@ enum Ins {
     User(Box<UserIns>),
 }
 
+#[derive(Debug)]
 struct UserIns {
     node: usize,
     mode: InputMode,
@@ -199,26 +360,44 @@ struct UserIns {
     /// of the inputs in the workspace.
     inputs: Vec<(Opd, usize, usize)>,
     ranges: Vec<Range<usize>>,
-    /// Variable mode: (first local column, first function column, variable kind,
-    /// tangent width, value offset of the variable in the workspace).
-    blocks: Vec<(usize, usize, VarKind, usize, usize)>,
+    /// Variable mode: (first local column, first function column, tangent width).
+    blocks: Vec<(usize, usize, usize)>,
     /// Whether the blocks leave columns of the hull uncovered (then zeroed per call).
     gaps: bool,
     scratch: Vec<f64>,
 }
 
-/// Conversion of one variable's delta columns to tangent columns at the output.
+/// Copy of a variable's value into the workspace, before the instructions.
+#[derive(Clone, Copy, Debug)]
+struct Load {
+    /// Index of the variable among the function's arguments.
+    arg: usize,
+    /// Offset of its value in the graph.
+    src: usize,
+    dst: usize,
+    n: usize,
+}
+
+/// Conversion of a unit vector variable's delta columns (dx) to its tangent columns at
+/// the output: J_z = J_dx (I − uuᵀ).
 #[derive(Clone, Copy)]
 struct Conv {
+    /// First of its 3 columns.
     col: usize,
-    width: usize,
-    kind: VarKind,
     /// Value offset of the variable in the workspace.
     x: usize,
 }
 
 /// A compiled expression: instructions, workspace, output location and column layout.
 pub(crate) struct Tape {
+    loads: Vec<Load>,
+    /// Per output row: the hull of a row written directly into the function's Jacobian by
+    /// a fused dot product (its other columns are zeroed), or None (copied).
+    direct: Vec<Option<Hull>>,
+    /// The rows that are not direct, and the (row, column) entries of the direct rows
+    /// outside their hull.
+    copied: Vec<usize>,
+    zeros: Vec<(usize, usize)>,
     ins: Vec<Ins>,
     vals: Vec<f64>,
     jac: Vec<f64>,
@@ -236,6 +415,8 @@ struct Info {
     opd: Opd,
     done: bool,
     placed: bool,
+    form: Option<Form>,
+    pending: Pending,
 }
 
 impl Tape {
@@ -252,6 +433,10 @@ impl Tape {
         }
         let col_of = |v: usize| var_cols[vars.binary_search(&v).unwrap_or(0)];
         let mut t = Tape {
+            loads: Vec::new(),
+            direct: vec![None; onode.drows],
+            copied: Vec::new(),
+            zeros: Vec::new(),
             ins: Vec::new(),
             vals: Vec::new(),
             jac: Vec::new(),
@@ -291,7 +476,6 @@ impl Tape {
                             j: base.j + offsets[k],
                             ld: base.ld,
                             h: [Hull::EMPTY; 2],
-                            id: [false; 2],
                         };
                         ci.done = true;
                         ci.placed = true;
@@ -309,16 +493,19 @@ impl Tape {
             t.emit(g, i, &mut info, &col_of);
         }
         t.out = t.operand(g, out, &mut info);
+        t.need(g, out.0, &mut info);
         for (k, &v) in vars.iter().enumerate() {
             let vd = &g.vars[v];
+            if vd.kind != VarKind::Sphere {
+                continue;
+            }
             t.convs.push(Conv {
                 col: var_cols[k],
-                width: vd.tangent,
-                kind: vd.kind,
                 x: info[vd.node.0].opd.v,
             });
         }
-        t.validate(g);
+        t.mark_direct();
+        t.validate();
         t
     }
 
@@ -333,14 +520,6 @@ impl Tape {
             j,
             ld: rows,
             h: [Hull::EMPTY; 2],
-            id: [false; 2],
-        }
-    }
-
-    /// Writes an identity block (rows r0.., columns of `h`) of `o` at compile time.
-    fn identity(&mut self, o: &Opd, r0: usize, h: Hull) {
-        for k in 0..h.hi - h.lo {
-            self.jac[o.j + (h.lo + k) * o.ld + r0 + k] = 1.0;
         }
     }
 
@@ -364,6 +543,15 @@ impl Tape {
             .iter()
             .map(|&c| self.operand(g, c, info))
             .collect();
+        if self.emit_form(g, i, info, &ch) {
+            return;
+        }
+        // Generic kernels read their operands' Jacobian blocks.
+        for c in &n.children {
+            self.need(g, c.0, info);
+        }
+        let mut form = None;
+        let mut pending = Pending::No;
         let placed = info[i].placed;
         let mut o = info[i].opd;
         let (nv, nj) = (n.vlen, n.drows);
@@ -398,23 +586,41 @@ impl Tape {
                     } else {
                         one(Hull { lo: c, hi: c + w })
                     };
-                    for r in 0..n.drows {
-                        self.jac[o.j + (c + r) * o.ld + r] = 1.0;
+                    let (ht, hw, r) = match vd.kind {
+                        VarKind::Pose if w == 6 => (o.h[0], o.h[1], o.v + 3),
+                        VarKind::Rotation if w == 3 => (Hull::EMPTY, o.h[1], o.v),
+                        _ => (Hull::EMPTY, Hull::EMPTY, 0),
+                    };
+                    if hw.is_empty() {
+                        // Delta = tangent (R^n) or converted at the output (unit vectors).
+                        for r in 0..n.drows {
+                            self.jac[o.j + (c + r) * o.ld + r] = 1.0;
+                        }
+                    } else {
+                        // [I 0; 0 R], the R block written on demand.
+                        form = Some(Form {
+                            base: Base::Var { t: ht, w: hw, r },
+                            alpha: 1.0,
+                            beta: 0.0,
+                            arm: 0,
+                        });
+                        pending = Pending::Own;
                     }
-                    o.id = [true; 2];
                 }
-                Some(Ins::LoadVar {
+                self.loads.push(Load {
+                    arg: self.vars.binary_search(v).unwrap_or(0),
                     src: n.val_off,
                     dst: o.v,
                     n: nv,
-                })
+                });
+                None
             }
             Op::TfTranslation | Op::TfRotation | Op::Slice(_) => {
                 let a = ch[0];
-                let (dv, dj, h, id) = match n.op {
-                    Op::TfTranslation => (0, 0, a.h[0], a.id[0]),
-                    Op::TfRotation => (3, 3, a.h[1], a.id[1]),
-                    Op::Slice(s) => (s, s, a.h[0], false),
+                let (dv, dj, h) = match n.op {
+                    Op::TfTranslation => (0, 0, a.h[0]),
+                    Op::TfRotation => (3, 3, a.h[1]),
+                    Op::Slice(s) => (s, s, a.h[0]),
                     _ => unreachable!(),
                 };
                 let src = Opd {
@@ -422,11 +628,9 @@ impl Tape {
                     j: a.j + dj,
                     ld: a.ld,
                     h: one(h),
-                    id: [id; 2],
                 };
                 if placed {
                     o.h = one(h);
-                    o.id = [false; 2];
                     Some(copy(src, o, nv, nj))
                 } else {
                     o = src;
@@ -447,7 +651,6 @@ impl Tape {
                             j: o.j + offsets[k],
                             ld: o.ld,
                             h: one(a.all()),
-                            id: [false; 2],
                         };
                         ins.push(copy(a, dst, cn.vlen, cn.drows));
                     }
@@ -535,18 +738,7 @@ impl Tape {
                 let r0 = if tf { 3 } else { 0 };
                 let ga = usize::from(tf);
                 o.h = one(a.h[ga].union(v.all()));
-                let w3 = a.h[ga].hi - a.h[ga].lo == 3;
-                if matches!(n.op, Op::RotApply | Op::TfRotate)
-                    && a.id[ga]
-                    && w3
-                    && v.all().is_empty()
-                {
-                    let cv = g.value(n.children[1]);
-                    let axis = (0..3)
-                        .find(|&k| (0..3).all(|r| cv[r] == f64::from(u8::from(r == k))))
-                        .unwrap_or(3);
-                    Some(Ins::RotateId { a, r0, v, o, axis })
-                } else if matches!(n.op, Op::RotApply | Op::TfRotate) {
+                if matches!(n.op, Op::RotApply | Op::TfRotate) {
                     Some(Ins::Rotate { a, r0, v, o })
                 } else {
                     Some(Ins::InvRotate { a, r0, v, o })
@@ -555,18 +747,7 @@ impl Tape {
             Op::TfCompose => {
                 let (a, b) = (ch[0], ch[1]);
                 o.h = [a.all().union(b.h[0]), a.h[1].union(b.h[1])];
-                if a.id[1] && b.all().is_empty() && a.h[1].hi - a.h[1].lo == 3 {
-                    // A frame rigidly attached to `a`: w rows are a's (the identity).
-                    let t_id = a.id[0] && a.h[0].hi - a.h[0].lo == 3;
-                    self.identity(&o, 3, a.h[1]);
-                    o.id[1] = true;
-                    if t_id {
-                        self.identity(&o, 0, a.h[0]);
-                    }
-                    Some(Ins::ComposeConst { a, b, o, t_id })
-                } else {
-                    Some(Ins::TfCompose { a, b, o })
-                }
+                Some(Ins::TfCompose { a, b, o })
             }
             Op::TfInverse => {
                 let a = ch[0];
@@ -576,17 +757,7 @@ impl Tape {
             Op::TfApply | Op::TfInvApply => {
                 let (a, p) = (ch[0], ch[1]);
                 o.h = one(a.all().union(p.all()));
-                if matches!(n.op, Op::TfApply)
-                    && a.id[1]
-                    && p.all().is_empty()
-                    && a.h[1].hi - a.h[1].lo == 3
-                {
-                    let t_id = a.id[0] && a.h[0].hi - a.h[0].lo == 3;
-                    if t_id {
-                        self.identity(&o, 0, a.h[0]);
-                    }
-                    Some(Ins::ApplyConst { a, p, o, t_id })
-                } else if matches!(n.op, Op::TfApply) {
+                if matches!(n.op, Op::TfApply) {
                     Some(Ins::TfApply { a, p, o })
                 } else {
                     Some(Ins::TfInvApply { a, p, o })
@@ -632,13 +803,13 @@ impl Tape {
                                     lo: c0,
                                     hi: c0 + vd.tangent,
                                 });
-                                blocks.push((u.cols[k].start, c0, vd.kind, vd.tangent, a.v));
+                                blocks.push((u.cols[k].start, c0, vd.tangent));
                             }
                         }
                     }
                 }
                 o.h = one(h);
-                let covered: usize = blocks.iter().map(|b| b.3).sum();
+                let covered: usize = blocks.iter().map(|b| b.2).sum();
                 Some(Ins::User(Box::new(UserIns {
                     gaps: u.mode == InputMode::Delta || covered != h.hi - h.lo,
                     node: i,
@@ -654,9 +825,317 @@ impl Tape {
         };
         info[i].opd = o;
         info[i].done = true;
+        info[i].form = form;
+        info[i].pending = pending;
         if let Some(ins) = ins {
             self.ins.push(ins);
         }
+    }
+
+    /// Writes a node's Jacobian block from its form if it is still pending (before a
+    /// generic kernel reads it).
+    fn need(&mut self, g: &Graph, i: usize, info: &mut [Info]) {
+        match info[i].pending {
+            Pending::No => {}
+            Pending::Parent(p) => {
+                info[i].pending = Pending::No;
+                self.need(g, p, info);
+            }
+            Pending::Own => {
+                info[i].pending = Pending::No;
+                self.materialise(&info[i], g.nodes[i].kind);
+            }
+        }
+    }
+
+    /// Writes the Jacobian block of a node in closed form: what is constant (identity
+    /// blocks of a variable base) at compile time, the rest by a `Materialise` instruction.
+    fn materialise(&mut self, ni: &Info, kind: Kind) {
+        let (f, o) = (ni.form.expect("a pending Jacobian has a form"), ni.opd);
+        // Row of the Coordinate part (t rows) and of the J_w part.
+        let (coord, wrows) = match kind {
+            Kind::Transformation => (Some(0), Some(3)),
+            Kind::Rotation => (None, Some(0)),
+            _ => (Some(0), None),
+        };
+        if let Some(r0) = coord {
+            match f.base {
+                Base::Var { t, .. } => {
+                    if f.alpha != 0.0 {
+                        for k in 0..t.hi - t.lo {
+                            self.jac[o.j + (t.lo + k) * o.ld + r0 + k] = f.alpha;
+                        }
+                    }
+                    if f.beta != 0.0 {
+                        self.ins.push(Ins::Materialise { f, o, r0 });
+                    }
+                }
+                Base::Dense(_) => self.ins.push(Ins::Materialise { f, o, r0 }),
+            }
+        }
+        if let Some(r0) = wrows {
+            match f.base {
+                Base::Var { w, r, .. } => self.ins.push(Ins::CopyRot { r, o, r0, lo: w.lo }),
+                Base::Dense(b) => {
+                    let src = Opd {
+                        v: b.v,
+                        j: b.j + 3,
+                        ld: b.ld,
+                        h: [b.h[1]; 2],
+                    };
+                    let dst = Opd {
+                        j: o.j + r0,
+                        h: [b.h[1]; 2],
+                        ..o
+                    };
+                    self.ins.push(Ins::Lin {
+                        a: src,
+                        sa: 1.0,
+                        b: Opd {
+                            h: [Hull::EMPTY; 2],
+                            ..src
+                        },
+                        sb: 0.0,
+                        o: dst,
+                        nv: 0,
+                        nj: 3,
+                    });
+                }
+            }
+        }
+    }
+
+    /// A 3-value workspace slot (lever arms).
+    fn slot3(&mut self) -> usize {
+        let k = self.vals.len();
+        self.vals.resize(k + 3, 0.0);
+        k
+    }
+
+    /// Form-aware emission of the rigid attachments to a pose (frames fixed on a body,
+    /// their origins and axes, constant offsets) and of dot products of those: values
+    /// only, with the Jacobian kept in closed form ([`Form`]) and fused into the dot
+    /// products that consume it. Returns false to fall back to the generic kernels.
+    fn emit_form(&mut self, g: &Graph, i: usize, info: &mut [Info], ch: &[Opd]) -> bool {
+        let n = &g.nodes[i];
+        let placed = info[i].placed;
+        let mut o = info[i].opd;
+        let one = |h: Hull| [h, h];
+        let konst = |a: &Opd| a.all().is_empty();
+        let cf = |k: usize| info[n.children[k].0].form;
+        let kind_of = |k: usize| g.nodes[n.children[k].0].kind;
+        // The closed form of operand k, as a pose base (a Transformation without a form
+        // becomes a dense base).
+        let base_of = |k: usize| -> Option<(Base, usize, bool)> {
+            match cf(k) {
+                Some(f) => Some((f.base, f.arm, f.beta != 0.0)),
+                None if kind_of(k) == Kind::Transformation && !konst(&ch[k]) => {
+                    Some((Base::Dense(ch[k]), 0, false))
+                }
+                None => None,
+            }
+        };
+        let (form, pending, ins) = match &n.op {
+            Op::TfTranslation | Op::TfRotation if !placed => {
+                let Some(f) = cf(0) else { return false };
+                let a = ch[0];
+                let (d, h) = if matches!(n.op, Op::TfTranslation) {
+                    (0, a.h[0])
+                } else {
+                    (3, a.h[1])
+                };
+                o = Opd {
+                    v: a.v + d,
+                    j: a.j + d,
+                    ld: a.ld,
+                    h: one(h),
+                };
+                let c = n.children[0].0;
+                let p = if info[c].pending == Pending::No {
+                    Pending::No
+                } else {
+                    Pending::Parent(c)
+                };
+                (Some(f), p, None)
+            }
+            Op::TfCompose | Op::TfApply if konst(&ch[1]) => {
+                let Some((base, arm_a, has_arm)) = base_of(0) else {
+                    return false;
+                };
+                let (a, b, arm) = (ch[0], ch[1], self.slot3());
+                let f = Form {
+                    base,
+                    alpha: 1.0,
+                    beta: 1.0,
+                    arm,
+                };
+                let ins = if matches!(n.op, Op::TfCompose) {
+                    o.h = [f.hull(), base.hulls()[1]];
+                    Ins::ComposeArm {
+                        a,
+                        b,
+                        o,
+                        arm_a,
+                        has_arm,
+                        arm,
+                    }
+                } else {
+                    o.h = one(f.hull());
+                    Ins::ApplyArm {
+                        a,
+                        p: b,
+                        o,
+                        arm_a,
+                        has_arm,
+                        arm,
+                    }
+                };
+                (Some(f), Pending::Own, Some(ins))
+            }
+            Op::TfRotate | Op::RotApply if konst(&ch[1]) => {
+                let tf = matches!(n.op, Op::TfRotate);
+                let base = if tf {
+                    base_of(0).map(|b| b.0)
+                } else {
+                    cf(0).map(|f| f.base)
+                };
+                let Some(base) = base else { return false };
+                let (a, v) = (ch[0], ch[1]);
+                let r0 = if tf { 3 } else { 0 };
+                let cv = g.value(n.children[1]);
+                let axis = (0..3)
+                    .find(|&k| (0..3).all(|r| cv[r] == f64::from(u8::from(r == k))))
+                    .unwrap_or(3);
+                let ins = if axis < 3 && !placed {
+                    // A column of R: a view of the value.
+                    o.v = a.v + r0 + 3 * axis;
+                    None
+                } else {
+                    Some(Ins::RotVal { a, r0, v, o, axis })
+                };
+                let f = Form {
+                    base,
+                    alpha: 0.0,
+                    beta: 1.0,
+                    arm: o.v,
+                };
+                o.h = one(f.hull());
+                (Some(f), Pending::Own, ins)
+            }
+            Op::Add | Op::Sub | Op::Neg | Op::ScaleConst(_) if n.kind == Kind::Coordinate => {
+                let (a, b, sa, sb) = match n.op {
+                    Op::Add => (ch[0], ch[1], 1.0, 1.0),
+                    Op::Sub => (ch[0], ch[1], 1.0, -1.0),
+                    Op::Neg => (ch[0], ch[0], -1.0, 0.0),
+                    Op::ScaleConst(s) => (ch[0], ch[0], s, 0.0),
+                    _ => unreachable!(),
+                };
+                let f = if sb == 0.0 {
+                    cf(0).map(|f| f.scaled(sa))
+                } else if konst(&a) {
+                    cf(1).map(|f| f.scaled(sb))
+                } else if konst(&b) {
+                    cf(0).map(|f| f.scaled(sa))
+                } else {
+                    None
+                };
+                let Some(f) = f else { return false };
+                o.h = one(f.hull());
+                let ins = Ins::Lin {
+                    a,
+                    sa,
+                    b,
+                    sb,
+                    o,
+                    nv: 3,
+                    nj: 0,
+                };
+                (Some(f), Pending::Own, Some(ins))
+            }
+            Op::Dot if g.nodes[n.children[0].0].vlen == 3 => {
+                let mut base: Option<Base> = None;
+                let mut coef = [Coef {
+                    alpha: 0.0,
+                    beta: 0.0,
+                    arm: 0,
+                }; 2];
+                for k in 0..2 {
+                    if konst(&ch[k]) {
+                        continue;
+                    }
+                    let Some(f) = cf(k) else { return false };
+                    if base.is_some_and(|b| !b.same(&f.base)) {
+                        return false;
+                    }
+                    base = Some(f.base);
+                    coef[k] = Coef {
+                        alpha: f.alpha,
+                        beta: f.beta,
+                        arm: f.arm,
+                    };
+                }
+                let Some(base) = base else { return false };
+                let [ht, hw] = base.hulls();
+                let has_t = coef.iter().any(|c| c.alpha != 0.0) && !ht.is_empty();
+                let has_w = coef.iter().any(|c| c.beta != 0.0) && !hw.is_empty();
+                let h = (if has_t { ht } else { Hull::EMPTY }).union(if has_w {
+                    hw
+                } else {
+                    Hull::EMPTY
+                });
+                o.h = one(h);
+                let is_axis = |k: usize| {
+                    let c = coef[k];
+                    c.alpha == 0.0 && c.beta == 1.0 && c.arm == ch[k].v
+                };
+                let is_const = |k: usize| coef[k].alpha == 0.0 && coef[k].beta == 0.0;
+                // Dot products are symmetric: the constant first.
+                let (ka, kb) = if is_const(1) && is_axis(0) {
+                    (1, 0)
+                } else {
+                    (0, 1)
+                };
+                let item = DotItem {
+                    axis: is_const(ka) && is_axis(kb),
+                    a: ch[ka].v,
+                    fa: coef[ka],
+                    b: ch[kb].v,
+                    fb: coef[kb],
+                    v: o.v,
+                    j: o.j,
+                    ld: o.ld,
+                    hull: h,
+                    has_t,
+                    has_w,
+                    row: NO_ROW,
+                };
+                // Joins the group just before it when on the same base.
+                if let Some(Ins::DotGroup { base: b0, items }) = self.ins.last_mut() {
+                    if b0.same(&base) {
+                        let mut v = std::mem::take(items).into_vec();
+                        v.push(item);
+                        *items = v.into_boxed_slice();
+                        info[i].opd = o;
+                        info[i].done = true;
+                        return true;
+                    }
+                }
+                let ins = Ins::DotGroup {
+                    base,
+                    items: Box::new([item]),
+                };
+                (None, Pending::No, Some(ins))
+            }
+            _ => return false,
+        };
+        info[i].opd = o;
+        info[i].done = true;
+        info[i].form = form;
+        info[i].pending = pending;
+        if let Some(ins) = ins {
+            self.ins.push(ins);
+        }
+        true
     }
 
     /// Number of instructions executed per iterate.
@@ -671,10 +1150,88 @@ impl Tape {
 
     /// Evaluates the tape at the graph's current variable values. Allocates nothing.
     pub(crate) fn run(&mut self, g: &mut Graph, jac: bool) {
+        for l in &self.loads {
+            self.vals[l.dst..l.dst + l.n].copy_from_slice(&g.values[l.src..l.src + l.n]);
+        }
+        self.exec_all(Some(g), jac, None);
+    }
+
+    /// As [`Tape::run`], with the variable values read from the function's arguments
+    /// (already set in the graph, for the user function nodes and their cache); `g` may
+    /// be omitted when the tape has no user function node (see [`Tape::has_user`]).
+    /// The Jacobian, if asked, is written to `jacobian` (tangent coordinates; rows ×
+    /// all columns), its direct rows by the kernels themselves.
+    ///
+    /// # Panics
+    /// If `jacobian` is not rows × columns.
+    pub(crate) fn run_args(
+        &mut self,
+        g: Option<&mut Graph>,
+        args: &Args<'_>,
+        mut jacobian: Option<DMatrixViewMut<'_, f64>>,
+    ) {
+        for l in &self.loads {
+            // Element by element (small: a call to memcpy costs more).
+            let d = &mut self.vals[l.dst..l.dst + l.n];
+            for (d, v) in d.iter_mut().zip(args.get(l.arg)) {
+                *d = *v;
+            }
+        }
+        let dst = jacobian.as_mut().map(|m| {
+            assert_eq!(
+                m.shape(),
+                (self.rows, self.ncols),
+                "postura-expr: Jacobian of the wrong shape"
+            );
+            let (rs, cs) = m.strides();
+            Dst {
+                p: m.as_mut_ptr(),
+                rs,
+                cs,
+            }
+        });
+        self.exec_all(g, jacobian.is_some(), dst);
+        if let Some(m) = jacobian {
+            self.copy_jacobian(m, true);
+        }
+    }
+
+    fn exec_all(&mut self, mut g: Option<&mut Graph>, jac: bool, dst: Option<Dst>) {
         let (vals, jb) = (&mut self.vals[..], &mut self.jac[..]);
         for ins in &mut self.ins {
-            exec(ins, g, vals, jb, jac);
+            exec(ins, &mut g, vals, jb, jac, dst);
         }
+    }
+
+    /// Marks the fused dot products that are rows of the output (and of nothing else: the
+    /// parts of the output stack) to be written straight into the function's Jacobian.
+    fn mark_direct(&mut self) {
+        let (o, rows) = (self.out, self.rows);
+        // Unit vector variables convert all rows at the output: no direct rows then.
+        let allowed = self.convs.is_empty();
+        for ins in self.ins.iter_mut().filter(|_| allowed) {
+            if let Ins::DotGroup { items, .. } = ins {
+                for it in items.iter_mut() {
+                    if it.ld == o.ld && it.j >= o.j && it.j < o.j + rows {
+                        it.row = it.j - o.j;
+                        self.direct[it.row] = Some(it.hull);
+                    }
+                }
+            }
+        }
+        for (r, d) in self.direct.iter().enumerate() {
+            match d {
+                Some(h) => self
+                    .zeros
+                    .extend((0..self.ncols).filter(|&c| !h.has(c)).map(|c| (r, c))),
+                None => self.copied.push(r),
+            }
+        }
+    }
+
+    /// Whether the tape evaluates user function nodes (which need the graph).
+    pub(crate) fn has_user(&self) -> bool {
+        self.ins.iter().any(|i| matches!(i, Ins::User(_)))
     }
 
     /// The output value.
@@ -697,69 +1254,68 @@ impl Tape {
     ///
     /// # Panics
     /// If `dst` is not rows × columns.
-    pub(crate) fn write_jacobian(&self, mut dst: DMatrixViewMut<'_, f64>) {
-        let rows = self.rows;
+    pub(crate) fn write_jacobian(&self, dst: DMatrixViewMut<'_, f64>) {
         assert_eq!(
             dst.shape(),
-            (rows, self.ncols),
+            (self.rows, self.ncols),
             "postura-expr: Jacobian of the wrong shape"
         );
+        self.copy_jacobian(dst, false);
+    }
+
+    /// Copies the output block to `dst` (of the right shape): all rows, or only those not
+    /// written directly (zeroing the direct rows outside their hull) when `direct`.
+    fn copy_jacobian(&self, mut dst: DMatrixViewMut<'_, f64>, direct: bool) {
+        let rows = self.rows;
+        let (o, x) = (&self.out, &self.vals[..]);
+        // Column c of the output block (rows are contiguous in the workspace).
+        let src = |c: usize| &self.jac[o.j + c * o.ld..o.j + c * o.ld + rows];
         let (rs, cs) = dst.strides();
         let base = dst.as_mut_ptr();
-        // Element (r, c) of the view is at offset r rs + c cs of its data pointer.
-        let at = |c: usize| {
-            debug_assert!(c < self.ncols);
-            // SAFETY: c < ncols, the view's number of columns (checked above).
-            unsafe { base.add(c * cs) }
-        };
-        let put = |p: *mut f64, r: usize, v: f64| {
-            debug_assert!(r < rows);
-            // SAFETY: p points to a column of the view (from `at`) and r < rows.
-            unsafe { *p.add(r * rs) = v }
-        };
-        let (o, j, x) = (&self.out, &self.jac[..], &self.vals[..]);
-        let src = |c: usize| o.j + c * o.ld;
-        for cv in &self.convs {
-            let rot = match cv.kind {
-                VarKind::Pose => Some((cv.col + 3, lm3(x, cv.x + 3))),
-                VarKind::Rotation => Some((cv.col, lm3(x, cv.x))),
-                _ => None,
-            };
-            let plain = match (cv.kind, rot) {
-                (VarKind::Sphere, _) => 0,
-                (_, Some((c0, _))) => c0 - cv.col,
-                _ => cv.width,
-            };
-            for c in cv.col..cv.col + plain {
-                let (d, s) = (at(c), src(c));
-                for r in 0..rows {
-                    put(d, r, ld(j, s + r));
+        // SAFETY: r < rows and c < ncols, the view's shape (checked by the callers);
+        // element (r, c) of a view is at offset r rs + c cs of its data pointer.
+        let put = |r: usize, c: usize, v: f64| unsafe { *base.add(r * rs + c * cs) = v };
+        // Scalar loads: the entries were just written one by one (no store-forwarding
+        // stalls on wide loads).
+        if direct && self.copied.len() < rows {
+            for &(r, c) in &self.zeros {
+                put(r, c, 0.0);
+            }
+            for c in (0..self.ncols).filter(|_| !self.copied.is_empty()) {
+                let s = src(c);
+                for &r in &self.copied {
+                    put(r, c, ld(s, r));
                 }
             }
-            // J_z = J_w R (rotations), J (I − uuᵀ) (unit vectors), row by row.
-            let (c0, m) = match (cv.kind, rot) {
-                (_, Some(cm)) => cm,
-                (VarKind::Sphere, _) => {
-                    let u = l3(x, cv.x);
-                    (cv.col, Matrix3::identity() - u * u.transpose())
+        } else {
+            for c in 0..self.ncols {
+                let s = src(c);
+                for r in 0..rows {
+                    put(r, c, ld(s, r));
                 }
-                _ => continue,
-            };
-            let (d0, d1, d2) = (at(c0), at(c0 + 1), at(c0 + 2));
-            let (s0, s1, s2) = (src(c0), src(c0 + 1), src(c0 + 2));
-            for r in 0..rows {
-                let w = Vector3::new(ld(j, s0 + r), ld(j, s1 + r), ld(j, s2 + r));
-                let z = m.tr_mul(&w);
-                put(d0, r, z[0]);
-                put(d1, r, z[1]);
-                put(d2, r, z[2]);
+            }
+        }
+        // Unit vectors: J_z = J_dx (I − uuᵀ) (no direct rows then).
+        for cv in &self.convs {
+            let u = l3(x, cv.x);
+            let m = Matrix3::identity() - u * u.transpose();
+            let (s0, s1, s2) = (src(cv.col), src(cv.col + 1), src(cv.col + 2));
+            for k in 0..3 {
+                let (m0, m1, m2) = (m[(0, k)], m[(1, k)], m[(2, k)]);
+                for r in 0..rows {
+                    put(
+                        r,
+                        cv.col + k,
+                        m0 * ld(s0, r) + m1 * ld(s1, r) + m2 * ld(s2, r),
+                    );
+                }
             }
         }
     }
 
     /// Checks that every workspace access of the tape is in bounds (the kernels use
     /// unchecked accesses).
-    fn validate(&self, g: &Graph) {
+    fn validate(&self) {
         let nc = self.ncols;
         let (nx, nj) = (self.vals.len(), self.jac.len());
         let ok = |o: &Opd, vl: usize, rows: usize| {
@@ -774,9 +1330,6 @@ impl Tape {
         };
         for ins in &self.ins {
             match ins {
-                Ins::LoadVar { src, dst, n } => {
-                    assert!(src + n <= g.values.len() && dst + n <= nx);
-                }
                 Ins::Lin {
                     a, b, o, nv, nj, ..
                 } => {
@@ -826,19 +1379,66 @@ impl Tape {
                     ok(a, 12, 6);
                     ok(o, 12, 6);
                 }
-                Ins::ComposeConst { a, b, o, .. } => {
+                Ins::ComposeArm {
+                    a,
+                    b,
+                    o,
+                    arm_a,
+                    arm,
+                    ..
+                } => {
                     ok(a, 12, 6);
                     ok(b, 12, 6);
                     ok(o, 12, 6);
+                    assert!(arm_a + 3 <= nx && arm + 3 <= nx);
                 }
-                Ins::RotateId { a, r0, v, o, .. } => {
+                Ins::ApplyArm {
+                    a,
+                    p,
+                    o,
+                    arm_a,
+                    arm,
+                    ..
+                } => {
+                    ok(a, 12, 6);
+                    ok(p, 3, 3);
+                    ok(o, 3, 3);
+                    assert!(arm_a + 3 <= nx && arm + 3 <= nx);
+                }
+                Ins::RotVal { a, r0, v, o, .. } => {
                     ok(a, 9 + r0, 3 + r0);
                     ok(v, 3, 3);
                     ok(o, 3, 3);
                 }
-                Ins::TfApply { a, p, o }
-                | Ins::TfInvApply { a, p, o }
-                | Ins::ApplyConst { a, p, o, .. } => {
+                Ins::DotGroup { base, items } => {
+                    let [ht, hw] = base.hulls();
+                    match base {
+                        Base::Dense(bj) => ok(bj, 12, 6),
+                        Base::Var { r, .. } => assert!(r + 9 <= nx),
+                    }
+                    for it in items.iter() {
+                        assert!(it.a + 3 <= nx && it.b + 3 <= nx && it.v < nx);
+                        assert!(it.fa.arm + 3 <= nx && it.fb.arm + 3 <= nx);
+                        let hull = it.hull.union(ht).union(hw);
+                        assert!(hull.is_empty() || it.j + (hull.hi - 1) * it.ld < nj);
+                        assert!(it.row == NO_ROW || (it.row < self.rows && hull.hi <= nc));
+                    }
+                }
+                Ins::CopyRot { r, o, r0, .. } => {
+                    ok(o, 3, 3 + r0);
+                    assert!(r + 9 <= nx);
+                }
+                Ins::Materialise { f, o, r0 } => {
+                    ok(o, 3, 3 + r0);
+                    if let Base::Var { r, .. } = f.base {
+                        assert!(r + 9 <= nx);
+                    }
+                    assert!(f.arm + 3 <= nx);
+                    if let Base::Dense(bj) = &f.base {
+                        ok(bj, 12, 6);
+                    }
+                }
+                Ins::TfApply { a, p, o } | Ins::TfInvApply { a, p, o } => {
                     ok(a, 12, 6);
                     ok(p, 3, 3);
                     ok(o, 3, 3);
@@ -849,20 +1449,22 @@ impl Tape {
         }
         ok(&self.out, self.out_len(), self.rows);
         for cv in &self.convs {
-            assert!(cv.x + 12 <= nx || cv.kind != VarKind::Pose);
-            assert!(cv.x + 9 <= nx || cv.kind != VarKind::Rotation);
-            assert!(cv.col + cv.width <= nc);
+            assert!(cv.x + 3 <= nx && cv.col + 3 <= nc);
         }
     }
 }
 
 /// Unchecked load: every offset a tape uses is validated by `Tape::validate` when it is
-/// compiled (workspaces never shrink).
+/// compiled (workspaces never shrink). Volatile, so that it stays one scalar load: the
+/// kernels store their results element by element and the next ones read them right
+/// away, and a wide (merged) load spanning several recent narrow stores stalls on store
+/// forwarding (measured on the planar contact benchmark: the output copy with merged
+/// loads took ~10 ns more per evaluation).
 #[inline(always)]
 fn ld(s: &[f64], k: usize) -> f64 {
     debug_assert!(k < s.len());
     // SAFETY: k < s.len(), checked for every instruction operand by `Tape::validate`.
-    unsafe { *s.get_unchecked(k) }
+    unsafe { std::ptr::read_volatile(s.as_ptr().add(k)) }
 }
 #[inline(always)]
 fn st(s: &mut [f64], k: usize, v: f64) {
@@ -1009,57 +1611,42 @@ macro_rules! termsn {
     }};
 }
 
-/// Columns lo..lo+3, rows r0..r0+3 of `o` set to (or incremented by) [e_k × v]_k.
+/// Value and partial derivatives (t part, w part) of one fused dot product:
+/// d(a·b) = bᵀ J_a + aᵀ J_b with J = α J_t + β J_w × arm, so
+/// ∂/∂t = α_a b + α_b a and ∂/∂w = β_a arm_a × b + β_b arm_b × a.
 #[inline(always)]
-fn skew(j: &mut [f64], o: &Opd, r0: usize, lo: usize, v: &Vector3<f64>, add: bool) {
-    let cols = [
-        Vector3::new(0.0, -v[2], v[1]),
-        Vector3::new(v[2], 0.0, -v[0]),
-        Vector3::new(-v[1], v[0], 0.0),
-    ];
-    for (k, c) in cols.iter().enumerate() {
-        let p = put(o, r0, lo + k);
-        if add {
-            a3(j, p, c);
-        } else {
-            s3(j, p, c);
-        }
+fn dot_parts(x: &[f64], it: &DotItem) -> (f64, Vector3<f64>, Vector3<f64>) {
+    let (va, vb) = (l3(x, it.a), l3(x, it.b));
+    if it.axis {
+        return (va.dot(&vb), Vector3::zeros(), vb.cross(&va));
     }
-}
-
-/// t rows of a frame rigidly attached to `a` at lever arm `arm`: dt_a + w_a × arm, with
-/// w_a the identity (and dt_a too when `t_id`, written at compile time).
-#[inline(always)]
-fn skew_t(j: &mut [f64], a: &Opd, o: &Opd, arm: &Vector3<f64>, t_id: bool) {
-    if t_id || a.h[0].is_empty() {
-        skew(j, o, 0, a.h[1].lo, arm, false);
-    } else {
-        each(o.h[0], |c| {
-            let v = jc(j, a, 0, c);
-            s3(j, put(o, 0, c), &v);
-        });
-        skew(j, o, 0, a.h[1].lo, arm, true);
+    let lt = it.fa.alpha * vb + it.fb.alpha * va;
+    let mut lw = Vector3::zeros();
+    if it.fa.beta != 0.0 {
+        lw += it.fa.beta * l3(x, it.fa.arm).cross(&vb);
     }
+    if it.fb.beta != 0.0 {
+        lw += it.fb.beta * l3(x, it.fb.arm).cross(&va);
+    }
+    (va.dot(&vb), lt, lw)
 }
 
 #[inline(always)]
-fn exec(ins: &mut Ins, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: bool) {
+fn exec(
+    ins: &mut Ins,
+    g: &mut Option<&mut Graph>,
+    x: &mut [f64],
+    j: &mut [f64],
+    jac: bool,
+    dst: Option<Dst>,
+) {
     if let Ins::User(u) = ins {
-        return exec_user(u, g, x, j, jac);
+        if let Some(g) = g {
+            exec_user(u, g, x, j, jac);
+        }
+        return;
     }
     match &*ins {
-        Ins::LoadVar { src, dst, n } => {
-            let (src, dst) = (*src, *dst);
-            if *n == 12 {
-                for k in 0..12 {
-                    st(x, dst + k, ld(&g.values, src + k));
-                }
-            } else {
-                for k in 0..*n {
-                    st(x, dst + k, ld(&g.values, src + k));
-                }
-            }
-        }
         Ins::Lin {
             a,
             sa,
@@ -1091,7 +1678,7 @@ fn exec(ins: &mut Ins, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: bool) {
                     (a.all(), |c| sa * jc(j, a, 0, c)),
                     (b.all(), |c| sb * jc(j, b, 0, c)),
                 );
-            } else if jac {
+            } else if jac && nj > 0 {
                 let hull = o.all();
                 termsn!(
                     j,
@@ -1279,33 +1866,155 @@ fn exec(ins: &mut Ins, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: bool) {
                 );
             }
         }
-        Ins::ComposeConst { a, b, o, t_id } => {
+        Ins::ComposeArm {
+            a,
+            b,
+            o,
+            arm_a,
+            has_arm,
+            arm,
+        } => {
             let ra = lm3(x, a.v + 3);
             let rtb = ra * l3(x, b.v);
             s3(x, o.v, &(l3(x, a.v) + rtb));
             sm3(x, o.v + 3, &(ra * lm3(x, b.v + 3)));
-            if jac {
-                skew_t(j, a, o, &rtb, *t_id);
-            }
+            let lever = if *has_arm { rtb + l3(x, *arm_a) } else { rtb };
+            s3(x, *arm, &lever);
         }
-        Ins::ApplyConst { a, p, o, t_id } => {
-            let r = lm3(x, a.v + 3);
-            let rp = r * l3(x, p.v);
+        Ins::ApplyArm {
+            a,
+            p,
+            o,
+            arm_a,
+            has_arm,
+            arm,
+        } => {
+            let rp = lm3(x, a.v + 3) * l3(x, p.v);
             s3(x, o.v, &(rp + l3(x, a.v)));
-            if jac {
-                skew_t(j, a, o, &rp, *t_id);
-            }
+            let lever = if *has_arm { rp + l3(x, *arm_a) } else { rp };
+            s3(x, *arm, &lever);
         }
-        Ins::RotateId { a, r0, v, o, axis } => {
-            let r0 = *r0;
+        Ins::RotVal { a, r0, v, o, axis } => {
             let val = if *axis < 3 {
-                l3(x, a.v + r0 + 3 * *axis)
+                l3(x, a.v + r0 + 3 * axis)
             } else {
                 lm3(x, a.v + r0) * l3(x, v.v)
             };
             s3(x, o.v, &val);
+        }
+        Ins::DotGroup { base, items } => {
+            if !jac {
+                for it in items.iter() {
+                    st(x, it.v, l3(x, it.a).dot(&l3(x, it.b)));
+                }
+                return;
+            }
+            match base {
+                Base::Var { t, w, r } => {
+                    let rm = lm3(x, *r);
+                    let (t, w) = (*t, *w);
+                    for it in items.iter() {
+                        let (v, lt, lw) = dot_parts(x, it);
+                        st(x, it.v, v);
+                        // Tangent columns: w = R z, so ∂/∂z = Rᵀ ∂/∂w.
+                        let z = rm.tr_mul(&lw);
+                        match dst {
+                            Some(d) if it.row != NO_ROW => {
+                                let r = it.row;
+                                if it.has_t {
+                                    d.put(r, t.lo, lt[0]);
+                                    d.put(r, t.lo + 1, lt[1]);
+                                    d.put(r, t.lo + 2, lt[2]);
+                                }
+                                if it.has_w {
+                                    d.put(r, w.lo, z[0]);
+                                    d.put(r, w.lo + 1, z[1]);
+                                    d.put(r, w.lo + 2, z[2]);
+                                }
+                            }
+                            _ => {
+                                let (jt, jw) = (it.j + t.lo * it.ld, it.j + w.lo * it.ld);
+                                if it.has_t {
+                                    st(j, jt, lt[0]);
+                                    st(j, jt + it.ld, lt[1]);
+                                    st(j, jt + 2 * it.ld, lt[2]);
+                                }
+                                if it.has_w {
+                                    st(j, jw, z[0]);
+                                    st(j, jw + it.ld, z[1]);
+                                    st(j, jw + 2 * it.ld, z[2]);
+                                }
+                            }
+                        }
+                    }
+                }
+                Base::Dense(bj) => {
+                    // Through B's Jacobian, each of its columns loaded once for up to 8
+                    // rows: (lt, lw) · J_B(c). Outside an item's own hull the result is an
+                    // exact zero (lt or lw is zero there), so the whole hull of B is swept.
+                    let hb = bj.h[0].union(bj.h[1]);
+                    for chunk in items.chunks(8) {
+                        let mut l = [[0.0; 6]; 8];
+                        for (lk, it) in l.iter_mut().zip(chunk) {
+                            let (v, lt, lw) = dot_parts(x, it);
+                            st(x, it.v, v);
+                            *lk = [lt[0], lt[1], lt[2], lw[0], lw[1], lw[2]];
+                        }
+                        for c in hb.cols() {
+                            let (ct, cw) = (jc(j, bj, 0, c), jc(j, bj, 3, c));
+                            let col = [ct[0], ct[1], ct[2], cw[0], cw[1], cw[2]];
+                            for (lk, it) in l.iter().zip(chunk) {
+                                // A tree of sums (short dependency chains).
+                                let s = ((lk[0] * col[0] + lk[1] * col[1])
+                                    + (lk[2] * col[2] + lk[3] * col[3]))
+                                    + (lk[4] * col[4] + lk[5] * col[5]);
+                                match dst {
+                                    Some(d) if it.row != NO_ROW => d.put(it.row, c, s),
+                                    _ => st(j, it.j + c * it.ld, s),
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ins::CopyRot { r, o, r0, lo } => {
             if jac {
-                skew(j, o, 0, a.h[usize::from(r0 == 3)].lo, &val, false);
+                for k in 0..3 {
+                    let v = l3(x, r + 3 * k);
+                    s3(j, put(o, *r0, lo + k), &v);
+                }
+            }
+        }
+        Ins::Materialise { f, o, r0 } => {
+            if jac {
+                let arm = if f.beta != 0.0 {
+                    f.beta * l3(x, f.arm)
+                } else {
+                    Vector3::zeros()
+                };
+                match &f.base {
+                    Base::Var { w, r, .. } => {
+                        // Column k: (R e_k) × arm.
+                        for k in 0..3 {
+                            let v = l3(x, r + 3 * k).cross(&arm);
+                            s3(j, put(o, *r0, w.lo + k), &v);
+                        }
+                    }
+                    Base::Dense(b) => {
+                        let (al, be) = (f.alpha, f.beta);
+                        each(f.hull(), |c| {
+                            let mut v = Vector3::zeros();
+                            if al != 0.0 {
+                                v += al * jc(j, b, 0, c);
+                            }
+                            if be != 0.0 {
+                                v += jc(j, b, 3, c).cross(&arm);
+                            }
+                            s3(j, put(o, *r0, c), &v);
+                        });
+                    }
+                }
             }
         }
         Ins::TfInverse { a, o } => {
@@ -1380,7 +2089,7 @@ fn exec_user(u: &mut UserIns, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: 
             if !(fresh_val && (fresh_jac || !jac)) {
                 let args = Args::new(vb, &un.ranges);
                 if jac {
-                    un.local.fill(0.0);
+                    un.local.as_mut_slice().fill(0.0);
                     un.f.evaluate(args, out, Some(un.local.as_view_mut()));
                     node.jac_stamp = stamp;
                 } else {
@@ -1388,9 +2097,7 @@ fn exec_user(u: &mut UserIns, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: 
                 }
                 node.val_stamp = stamp;
             }
-            for (k, v) in out.iter().enumerate() {
-                x[o.v + k] = *v;
-            }
+            x[o.v..o.v + out.len()].copy_from_slice(out);
             if jac {
                 let rows = u.rows;
                 let (ls, lr) = (un.local.as_slice(), un.local.nrows());
@@ -1399,32 +2106,17 @@ fn exec_user(u: &mut UserIns, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: 
                         j[o.j + c * o.ld..o.j + c * o.ld + rows].fill(0.0);
                     }
                 }
-                for &(lc, fc, kind, w, xv) in &u.blocks {
+                // Tangent columns on both sides: copied (in one piece when contiguous).
+                for &(lc, fc, w) in &u.blocks {
+                    if lr == rows && o.ld == rows {
+                        let d0 = o.j + fc * o.ld;
+                        j[d0..d0 + w * rows].copy_from_slice(&ls[lc * lr..(lc + w) * lr]);
+                        continue;
+                    }
                     for k in 0..w {
                         let src = &ls[(lc + k) * lr..(lc + k) * lr + rows];
                         let d0 = o.j + (fc + k) * o.ld;
-                        for (d, v) in j[d0..d0 + rows].iter_mut().zip(src) {
-                            *d = *v;
-                        }
-                    }
-                    // Tangent → delta: J_w = J_ω Rᵀ, i.e. column k of J_w is
-                    // Σ_i R_ki (column i of J_ω).
-                    let r0 = match kind {
-                        VarKind::Pose => Some((3, xv + 3)),
-                        VarKind::Rotation => Some((0, xv)),
-                        _ => None,
-                    };
-                    if let Some((c0, rv)) = r0 {
-                        let rm = lm3(x, rv);
-                        let col = |i: usize| &ls[(lc + c0 + i) * lr..(lc + c0 + i) * lr + rows];
-                        let (l0, l1, l2) = (col(0), col(1), col(2));
-                        for k in 0..3 {
-                            let d0 = o.j + (fc + c0 + k) * o.ld;
-                            for r in 0..rows {
-                                j[d0 + r] =
-                                    rm[(k, 0)] * l0[r] + rm[(k, 1)] * l1[r] + rm[(k, 2)] * l2[r];
-                            }
-                        }
+                        j[d0..d0 + rows].copy_from_slice(src);
                     }
                 }
             }
@@ -1432,7 +2124,7 @@ fn exec_user(u: &mut UserIns, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: 
         InputMode::Delta => {
             let args = Args::new(x, &u.ranges);
             if jac {
-                un.local.fill(0.0);
+                un.local.as_mut_slice().fill(0.0);
                 un.f.evaluate(args, &mut u.scratch, Some(un.local.as_view_mut()));
             } else {
                 un.f.evaluate(args, &mut u.scratch, None);

@@ -43,6 +43,56 @@ impl CartesianProduct {
         }
     }
 
+    /// H ← T H Tᵀ for the transport T along z (block-diagonal, one block per factor), as
+    /// [`crate::transport_matrix`] but block by block: each factor whose transport is not
+    /// the identity has its small t × t block of T formed once (t transports of unit
+    /// vectors), then applied to its rows and columns of H. Costs O(t² n) per such factor
+    /// instead of O(n²) transports of whole vectors. `scratch` is resized as needed.
+    pub fn transport_matrix_blockwise(
+        &self,
+        x: &[f64],
+        z: &[f64],
+        h: &mut nalgebra::DMatrix<f64>,
+        scratch: &mut Vec<f64>,
+    ) {
+        let n = h.nrows();
+        debug_assert_eq!(n, self.tangent_size());
+        debug_assert_eq!(h.ncols(), n);
+        for (i, p) in self.parts.iter().enumerate() {
+            if p.transport_is_identity() {
+                continue;
+            }
+            let r = self.tangent_range(i);
+            let t = r.len();
+            scratch.clear();
+            scratch.resize(t * t + t, 0.0);
+            let (tm, v) = scratch.split_at_mut(t * t);
+            // Column k of the block: the transport of e_k.
+            for k in 0..t {
+                let col = &mut tm[k * t..(k + 1) * t];
+                col[k] = 1.0;
+                p.transport(self.sub_point(x, i), self.sub_tangent(z, i), col);
+            }
+            // Rows r of H: H[r, c] ← T H[r, c] for every column c.
+            for c in 0..n {
+                let hc = &mut h.as_mut_slice()[c * n + r.start..c * n + r.end];
+                v.copy_from_slice(hc);
+                for (a, out) in hc.iter_mut().enumerate() {
+                    *out = (0..t).map(|b| tm[b * t + a] * v[b]).sum();
+                }
+            }
+            // Columns r of H: H[row, r] ← H[row, r] Tᵀ, i.e. new column a = Σ_b T[a, b] col b.
+            for row in 0..n {
+                for (b, vb) in v.iter_mut().enumerate() {
+                    *vb = h[(row, r.start + b)];
+                }
+                for a in 0..t {
+                    h[(row, r.start + a)] = (0..t).map(|b| tm[b * t + a] * v[b]).sum();
+                }
+            }
+        }
+    }
+
     /// The Cartesian power M^k.
     pub fn power(m: ManifoldRef, k: usize) -> Self {
         Self::new((0..k).map(|_| Arc::clone(&m)).collect())

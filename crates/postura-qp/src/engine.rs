@@ -43,26 +43,77 @@ pub(crate) struct Rows<'a> {
     pub src: Option<&'a [u32]>,
     /// Extra entry of row `i`: coefficient `coef[i]` on variable `idx[i]`.
     pub extra: Option<(&'a [u32], &'a [f64])>,
+    /// The same dense parts compressed by rows, when A is sparse enough for that to pay:
+    /// the hot loops (violations, `Jᵀ n`) then cost the non-zeros instead of `nd` per row.
+    pub sparse: Option<SparseRows<'a>>,
     /// Inverse Euclidean norms of the rows (violations are compared after normalization).
     pub rnorm_inv: &'a [f64],
     pub l: &'a [f64],
     pub u: &'a [f64],
 }
 
-impl Rows<'_> {
+/// Compressed sparse rows of the dense parts: row `r` has entries `ptr[r]..ptr[r + 1]` of
+/// `col` / `val`.
+#[derive(Clone, Copy)]
+pub(crate) struct SparseRows<'a> {
+    pub ptr: &'a [u32],
+    pub col: &'a [u32],
+    pub val: &'a [f64],
+}
+
+impl SparseRows<'_> {
+    /// Column indices and values of dense part `r`.
     #[inline(always)]
-    fn dense(&self, i: usize) -> &[f64] {
-        let r = match self.src {
+    pub fn row(&self, r: usize) -> (&[u32], &[f64]) {
+        let (a, b) = (self.ptr[r] as usize, self.ptr[r + 1] as usize);
+        (&self.col[a..b], &self.val[a..b])
+    }
+}
+
+/// `Σ val_e x[col_e]`.
+#[inline(always)]
+fn sparse_dot(col: &[u32], val: &[f64], x: &[f64]) -> f64 {
+    let mut s = [0.0f64; 2];
+    let cc = col.chunks_exact(2);
+    let vc = val.chunks_exact(2);
+    let (cr, vr) = (cc.remainder(), vc.remainder());
+    for (c, v) in cc.zip(vc) {
+        s[0] += v[0] * x[c[0] as usize];
+        s[1] += v[1] * x[c[1] as usize];
+    }
+    let mut t = s[0] + s[1];
+    if let (Some(c), Some(v)) = (cr.first(), vr.first()) {
+        t += v * x[*c as usize];
+    }
+    t
+}
+
+impl Rows<'_> {
+    /// Index of row `i`'s dense part.
+    #[inline(always)]
+    fn part(&self, i: usize) -> usize {
+        match self.src {
             Some(s) => s[i] as usize,
             None => i,
-        };
+        }
+    }
+
+    #[inline(always)]
+    fn dense(&self, i: usize) -> &[f64] {
+        let r = self.part(i);
         &self.at[r * self.nd..(r + 1) * self.nd]
     }
 
     /// `aᵢᵀ z`.
     #[inline(always)]
     pub fn value(&self, i: usize, z: &[f64]) -> f64 {
-        let mut v = dot(self.dense(i), &z[..self.nd]);
+        let mut v = match &self.sparse {
+            Some(sp) => {
+                let (c, a) = sp.row(self.part(i));
+                sparse_dot(c, a, z)
+            }
+            None => dot(self.dense(i), &z[..self.nd]),
+        };
         if let Some((ix, cf)) = self.extra {
             v += cf[i] * z[ix[i] as usize];
         }
@@ -119,6 +170,8 @@ pub(crate) struct Engine {
     w: Vec<f64>,
     y: Vec<f64>,
     pub iterations: usize,
+    /// The constraint that could not be added when the last run proved infeasibility.
+    violated: Option<Act>,
 }
 
 impl Engine {
@@ -164,9 +217,21 @@ impl Engine {
             }
         } else {
             let rows = &data.rows;
+            let extra = rows.extra.map(|(ix, cf)| (ix[idx] as usize, cf[idx]));
+            if let Some(sp) = &rows.sparse {
+                let (cols, vals) = sp.row(rows.part(idx));
+                for k in 0..n {
+                    let col = &self.j[k * n..(k + 1) * n];
+                    let mut v = sparse_dot(cols, vals, col);
+                    if let Some((e, cf)) = extra {
+                        v += cf * col[e];
+                    }
+                    self.d[k] = sign * v;
+                }
+                return;
+            }
             let a = rows.dense(idx);
             let nd = rows.nd;
-            let extra = rows.extra.map(|(ix, cf)| (ix[idx] as usize, cf[idx]));
             if extra.is_none() && nd == n {
                 let mut k = 0;
                 while k + 4 <= n {
@@ -369,7 +434,7 @@ impl Engine {
         let (z, state) = (&self.z, &self.state);
         let mut best = tol.primal;
         let mut pick: Option<Act> = None;
-        let plain = rows.src.is_none() && rows.extra.is_none();
+        let plain = rows.src.is_none() && rows.extra.is_none() && rows.sparse.is_none();
         let mut pending = [0usize; 4];
         let mut np = 0;
         let visit = |i: usize, v: f64, best: &mut f64, pick: &mut Option<Act>| {
@@ -458,9 +523,28 @@ impl Engine {
         pick
     }
 
-    /// Runs the dual active-set iterations. `initial` lists constraints to put in the
-    /// working set first (equalities, then the warm start), skipping dependent ones.
-    /// The caller has filled `self.j` with a factor of H⁻¹ (J Jᵀ = H⁻¹).
+    /// After a run that ended [`Outcome::Infeasible`]: appends to `out` the general rows
+    /// (indices `< m`) of the infeasibility certificate, i.e. the constraint that could not
+    /// be added and the working-set rows its dual ray involves (`n_p = Σ rₖ nₖ` with no
+    /// inequality multiplier able to reach zero). Relaxing none of the other rows can
+    /// remove this proof of infeasibility.
+    pub fn certificate_rows(&self, out: &mut Vec<u32>) {
+        let Some(p) = self.violated else {
+            return;
+        };
+        if (p.idx as usize) < self.m {
+            out.push(p.idx);
+        }
+        let q = self.act.len();
+        let rmax = self.rr[..q].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let tol = 1e-9 * rmax.max(1.0);
+        for (a, r) in self.act.iter().zip(&self.rr[..q]) {
+            if (a.idx as usize) < self.m && r.abs() > tol {
+                out.push(a.idx);
+            }
+        }
+    }
+
     /// Runs the dual active-set iterations. `initial` lists constraints to put in the
     /// working set first (equalities, then the warm start), skipping dependent ones.
     /// The caller has filled `self.j` with a factor of H⁻¹ (J Jᵀ = H⁻¹). Always inlined, so
@@ -478,6 +562,7 @@ impl Engine {
         self.mult.clear();
         self.state.iter_mut().for_each(|v| *v = 0);
         self.iterations = 0;
+        self.violated = None;
         for k in 0..n {
             self.c[k] = dot(self.col(k), data.g);
         }
@@ -558,6 +643,7 @@ impl Engine {
                 };
                 let t = t1.min(t2);
                 if t == f64::INFINITY {
+                    self.violated = Some(p);
                     return Outcome::Infeasible;
                 }
                 if !t.is_finite() {

@@ -44,6 +44,18 @@
 //! [`QpSettings::elastic_tolerance`]` · max(1, ‖aᵢ‖)` form `I_l` (`I_u`); the other rows form
 //! `F` ([`Infeasibility`]).
 //!
+//! With [`QpSettings::lazy_elastic`] (the default), slacks are given at first only to the
+//! rows of the failed solve's infeasibility certificate (the violated constraint and the
+//! working-set rows its dual ray combines), every other row held hard, and the elastic
+//! problem starts from the failed solve's working set. When that smaller problem is itself
+//! infeasible, the rows of its own certificate get slacks too, round after round (then all
+//! rows, as above). `F` stays jointly feasible either way: the elastic point satisfies it.
+//!
+//! # Sparse rows
+//!
+//! When fewer than 30% of the entries of `A` are non-zero, its rows are stored compressed
+//! and the violation scans and `Jᵀn` products visit only the non-zeros.
+//!
 //! # Workspace
 //!
 //! [`QpSolver`] owns every buffer; repeated solves with the same sizes do not allocate
@@ -59,7 +71,7 @@
 mod engine;
 mod linalg;
 
-use engine::{Act, Data, Engine, Outcome, Rows, Tol};
+use engine::{Act, Data, Engine, Outcome, Rows, SparseRows, Tol};
 use nalgebra::DMatrixView;
 
 /// The Hessian of the QP objective.
@@ -111,6 +123,10 @@ pub struct QpSettings {
     pub dual_tolerance: f64,
     /// Solve the elastic problem to diagnose infeasibility (`I_l`, `I_u`, `F`). Default true.
     pub diagnose_infeasibility: bool,
+    /// Give elastic slacks first only to the rows of the infeasibility certificate, adding
+    /// rows round by round while the elastic problem stays infeasible (see
+    /// [`QpSolver::solve`]); `false` gives every row a slack at once. Default true.
+    pub lazy_elastic: bool,
     /// Regularization ρ of the elastic problem. Default `1e-6`.
     pub elastic_regularization: f64,
     /// Violation threshold (times `max(1, ‖aᵢ‖)`) above which a row is declared infeasible
@@ -128,6 +144,7 @@ impl Default for QpSettings {
             dependency_tolerance: 1e-10,
             dual_tolerance: 1e-12,
             diagnose_infeasibility: true,
+            lazy_elastic: true,
             elastic_regularization: 1e-6,
             elastic_tolerance: 1e-6,
             symmetry_tolerance: 1e-10,
@@ -450,7 +467,13 @@ fn check_bounds(
 #[derive(Default, Debug)]
 struct ElasticWork {
     engine: Engine,
+    /// Rows given a slack, in slack order; `slack_of[i]` is row i's slack (or u32::MAX).
     slack_row: Vec<u32>,
+    slack_of: Vec<u32>,
+    /// Index of row i's first elastic row (or u32::MAX).
+    first_row: Vec<u32>,
+    /// Certificate rows of the last infeasible run (problem row indices).
+    cert: Vec<u32>,
     src: Vec<u32>,
     idx: Vec<u32>,
     coef: Vec<f64>,
@@ -479,9 +502,20 @@ pub struct QpSolver {
     at: Vec<f64>,
     rnorm: Vec<f64>,
     rnorm_inv: Vec<f64>,
+    /// Whether the rows are used compressed ([`SPARSE_DENSITY`]), and their compression.
+    sparse: bool,
+    sp_ptr: Vec<u32>,
+    sp_col: Vec<u32>,
+    sp_val: Vec<f64>,
     initial: Vec<Act>,
     tmp: Vec<f64>,
 }
+
+/// Rounds of the lazy elastic phase before every row is given a slack.
+const MAX_ELASTIC_ROUNDS: usize = 6;
+
+/// Fraction of non-zero entries of A below which the rows are used compressed.
+const SPARSE_DENSITY: f64 = 0.3;
 
 impl Default for QpSolver {
     fn default() -> Self {
@@ -503,6 +537,10 @@ impl QpSolver {
             at: Vec::new(),
             rnorm: Vec::new(),
             rnorm_inv: Vec::new(),
+            sparse: false,
+            sp_ptr: Vec::new(),
+            sp_col: Vec::new(),
+            sp_val: Vec::new(),
             initial: Vec::new(),
             tmp: Vec::new(),
         }
@@ -568,28 +606,10 @@ impl QpSolver {
     ) -> Result<(), QpError> {
         self.validate(problem, warm_start)?;
         let (n, m) = (problem.n(), problem.m());
+        self.store_rows(problem)?;
         self.factorize(problem)?;
         self.engine.prepare(n, m);
         invert_upper_into(&self.ufac, n, &mut self.engine.j);
-
-        // Rows of A stored contiguously, and their norms.
-        self.at.resize(n * m, 0.0);
-        self.rnorm.resize(m, 0.0);
-        self.rnorm_inv.resize(m, 0.0);
-        if m > 0 {
-            for j in 0..n {
-                let col = problem.a.column(j);
-                for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
-                    *dst = *v;
-                }
-            }
-        }
-        for i in 0..m {
-            let row = &self.at[i * n..(i + 1) * n];
-            let nr = linalg::norm2(row);
-            self.rnorm[i] = nr;
-            self.rnorm_inv[i] = if nr > 0.0 { 1.0 / nr } else { 1.0 };
-        }
 
         // Initial working set: equalities (bounds, then rows), then the warm start.
         self.initial.clear();
@@ -632,6 +652,11 @@ impl QpSolver {
                 at: &self.at,
                 src: None,
                 extra: None,
+                sparse: self.sparse.then(|| SparseRows {
+                    ptr: &self.sp_ptr,
+                    col: &self.sp_col,
+                    val: &self.sp_val,
+                }),
                 rnorm_inv: &self.rnorm_inv,
                 l,
                 u,
@@ -691,6 +716,83 @@ impl QpSolver {
         }
         let obj = objective(&self.ufac, problem.g, &self.solution.z, &mut self.tmp);
         self.solution.objective = obj;
+        Ok(())
+    }
+
+    /// Stores the rows of A for the engine, with their norms: compressed when A is sparse
+    /// enough ([`SPARSE_DENSITY`]), else contiguously (Aᵀ). Reads A by columns only
+    /// (its storage order), twice at most.
+    #[inline(always)]
+    fn store_rows(&mut self, problem: &QpProblem<'_>) -> Result<(), QpError> {
+        let (n, m) = (problem.n(), problem.m());
+        self.rnorm.clear();
+        self.rnorm.resize(m, 0.0);
+        self.rnorm_inv.resize(m, 0.0);
+        self.sp_ptr.clear();
+        self.sp_ptr.resize(m + 1, 0);
+        let mut nnz = 0usize;
+        if m > 0 {
+            // Pass 1: squared norms and non-zeros per row (counts in sp_ptr[i + 1]).
+            for j in 0..n {
+                let col = problem.a.column(j);
+                let col = col.as_slice();
+                let mut ok = true;
+                for (i, v) in col.iter().enumerate() {
+                    if *v != 0.0 {
+                        ok &= v.is_finite();
+                        self.rnorm[i] += v * v;
+                        self.sp_ptr[i + 1] += 1;
+                        nnz += 1;
+                    }
+                }
+                if !ok {
+                    let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                    return Err(QpError::NotFiniteEntry {
+                        what: "constraint matrix",
+                        row: i,
+                        col: j,
+                    });
+                }
+            }
+        }
+        for i in 0..m {
+            let nr = self.rnorm[i].sqrt();
+            self.rnorm[i] = nr;
+            self.rnorm_inv[i] = if nr > 0.0 { 1.0 / nr } else { 1.0 };
+        }
+        self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
+        if self.sparse {
+            for i in 0..m {
+                self.sp_ptr[i + 1] += self.sp_ptr[i];
+            }
+            self.sp_col.resize(nnz, 0);
+            self.sp_val.resize(nnz, 0.0);
+            // Pass 2: scatter by columns; sp_ptr[i] walks to the end of row i, then shifts back.
+            for j in 0..n {
+                let col = problem.a.column(j);
+                for (i, v) in col.as_slice().iter().enumerate() {
+                    if *v != 0.0 {
+                        let e = self.sp_ptr[i] as usize;
+                        self.sp_col[e] = j as u32;
+                        self.sp_val[e] = *v;
+                        self.sp_ptr[i] += 1;
+                    }
+                }
+            }
+            for i in (1..=m).rev() {
+                self.sp_ptr[i] = self.sp_ptr[i - 1];
+            }
+            self.sp_ptr[0] = 0;
+            self.at.clear();
+        } else if m > 0 {
+            self.at.resize(n * m, 0.0);
+            for j in 0..n {
+                let col = problem.a.column(j);
+                for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
+                    *dst = *v;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -788,18 +890,7 @@ impl QpSolver {
                 });
             }
         }
-        for j in 0..p.a.ncols() {
-            let col = p.a.column(j);
-            let col = col.as_slice();
-            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
-                let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                return Err(QpError::NotFiniteEntry {
-                    what: "constraint matrix",
-                    row: i,
-                    col: j,
-                });
-            }
-        }
+        // The entries of A are checked while they are stored (`store_rows`), in one pass.
         check_bounds("row bounds", ("l", "u"), p.l, p.u)?;
         check_bounds("simple bounds", ("zl", "zu"), p.zl, p.zu)?;
         Ok(())
@@ -862,18 +953,13 @@ impl QpSolver {
         }
     }
 
-    /// Elastic (ℓ₁) phase: fills `solution.infeasibility` (or downgrades the status).
+    /// Builds and runs the elastic problem with slacks on `elastic.slack_row` (the other
+    /// rows with a finite side held hard).
     #[inline(always)]
-    fn diagnose(&mut self, p: &QpProblem<'_>) -> Result<(), QpError> {
+    fn run_elastic(&mut self, p: &QpProblem<'_>) -> Outcome {
         let (n, m) = (p.n(), p.m());
         let base_tol = self.tol(n, m);
         let e = &mut self.elastic;
-        e.slack_row.clear();
-        for i in 0..m {
-            if p.l[i] > f64::NEG_INFINITY || p.u[i] < f64::INFINITY {
-                e.slack_row.push(i as u32);
-            }
-        }
         let ms = e.slack_row.len();
         let ne = n + ms;
         for v in [&mut e.src, &mut e.idx] {
@@ -882,23 +968,52 @@ impl QpSolver {
         for v in [&mut e.coef, &mut e.l, &mut e.u, &mut e.rnorm_inv] {
             v.clear();
         }
-        for (k, &i) in e.slack_row.iter().enumerate() {
-            let iu = i as usize;
-            let rn = 1.0 / (self.rnorm[iu] * self.rnorm[iu] + 1.0).sqrt();
-            if p.l[iu] > f64::NEG_INFINITY {
-                e.src.push(i);
-                e.idx.push((n + k) as u32);
+        e.initial.clear();
+        e.first_row.clear();
+        e.first_row.resize(m, u32::MAX);
+        for i in 0..m {
+            let (l, u) = (p.l[i], p.u[i]);
+            if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                continue;
+            }
+            let k = e.slack_of[i];
+            let iu = i as u32;
+            e.first_row[i] = e.src.len() as u32;
+            if k == u32::MAX {
+                // Held hard: the row itself, both sides (equalities first in, as in the
+                // main phase).
+                if l == u {
+                    e.initial.push(Act {
+                        idx: e.src.len() as u32,
+                        sign: 1.0,
+                        eq: true,
+                        b: l,
+                    });
+                }
+                e.src.push(iu);
+                e.idx.push(0);
+                e.coef.push(0.0);
+                e.l.push(l);
+                e.u.push(u);
+                e.rnorm_inv.push(self.rnorm_inv[i]);
+                continue;
+            }
+            let rn = 1.0 / (self.rnorm[i] * self.rnorm[i] + 1.0).sqrt();
+            let sv = n as u32 + k;
+            if l > f64::NEG_INFINITY {
+                e.src.push(iu);
+                e.idx.push(sv);
                 e.coef.push(1.0);
-                e.l.push(p.l[iu]);
+                e.l.push(l);
                 e.u.push(f64::INFINITY);
                 e.rnorm_inv.push(rn);
             }
-            if p.u[iu] < f64::INFINITY {
-                e.src.push(i);
-                e.idx.push((n + k) as u32);
+            if u < f64::INFINITY {
+                e.src.push(iu);
+                e.idx.push(sv);
                 e.coef.push(-1.0);
                 e.l.push(f64::NEG_INFINITY);
-                e.u.push(p.u[iu]);
+                e.u.push(u);
                 e.rnorm_inv.push(rn);
             }
         }
@@ -912,7 +1027,6 @@ impl QpSolver {
         e.g.clear();
         e.g.resize(n, 0.0);
         e.g.resize(ne, 1.0);
-        e.initial.clear();
         for j in 0..n {
             if p.zl[j] == p.zu[j] {
                 e.initial.push(Act {
@@ -968,6 +1082,11 @@ impl QpSolver {
                 at: &self.at,
                 src: Some(&e.src),
                 extra: Some((&e.idx, &e.coef)),
+                sparse: self.sparse.then(|| SparseRows {
+                    ptr: &self.sp_ptr,
+                    col: &self.sp_col,
+                    val: &self.sp_val,
+                }),
                 rnorm_inv: &e.rnorm_inv,
                 l: &e.l,
                 u: &e.u,
@@ -976,17 +1095,97 @@ impl QpSolver {
             zu: &e.zu,
             g: &e.g,
         };
-        let _ = e.engine.run(&data, &e.initial, &tol);
+        e.engine.run(&data, &e.initial, &tol)
+    }
+
+    /// Elastic (ℓ₁) phase: fills `solution.infeasibility` (or downgrades the status).
+    ///
+    /// With [`QpSettings::lazy_elastic`], slacks are given first only to the rows of the
+    /// infeasibility certificate of the failed solve (the rows that prove it infeasible),
+    /// the others held hard; if that elastic problem is itself infeasible, the rows of its
+    /// own certificate get slacks too, and so on (a few rounds, then every row). Each round
+    /// is a QP of size n + |slacks| instead of n + (all rows).
+    #[inline(always)]
+    fn diagnose(&mut self, p: &QpProblem<'_>) -> Result<(), QpError> {
+        let (n, m) = (p.n(), p.m());
+        let finite = |i: usize| p.l[i] > f64::NEG_INFINITY || p.u[i] < f64::INFINITY;
+        let all = (0..m).filter(|&i| finite(i)).count();
+        let e = &mut self.elastic;
+        e.slack_of.clear();
+        e.slack_of.resize(m, u32::MAX);
+        e.slack_row.clear();
+        e.cert.clear();
+        if self.settings.lazy_elastic {
+            self.engine.certificate_rows(&mut e.cert);
+        }
+        let mut full = !self.settings.lazy_elastic;
+        for round in 0..=MAX_ELASTIC_ROUNDS {
+            let e = &mut self.elastic;
+            if round == MAX_ELASTIC_ROUNDS {
+                full = true;
+            }
+            if full {
+                for i in 0..m {
+                    if finite(i) && e.slack_of[i] == u32::MAX {
+                        e.slack_of[i] = e.slack_row.len() as u32;
+                        e.slack_row.push(i as u32);
+                    }
+                }
+            } else {
+                let mut grew = false;
+                for &i in &e.cert {
+                    let iu = i as usize;
+                    if finite(iu) && e.slack_of[iu] == u32::MAX {
+                        e.slack_of[iu] = e.slack_row.len() as u32;
+                        e.slack_row.push(i);
+                        grew = true;
+                    }
+                }
+                if !grew || e.slack_row.len() == all {
+                    full = true;
+                    continue;
+                }
+            }
+            let outcome = self.run_elastic(p);
+            self.solution.iterations += self.elastic.engine.iterations;
+            match outcome {
+                Outcome::Optimal => break,
+                Outcome::Infeasible if !full => {
+                    // Map the elastic certificate back to the problem's rows.
+                    let e = &mut self.elastic;
+                    let mut cert = std::mem::take(&mut e.cert);
+                    cert.clear();
+                    e.engine.certificate_rows(&mut cert);
+                    for c in cert.iter_mut() {
+                        *c = e.src[*c as usize];
+                    }
+                    e.cert = cert;
+                }
+                _ if !full => full = true,
+                _ => {
+                    // Even the fully elastic problem failed: keep its last point.
+                    break;
+                }
+            }
+            if full && round == MAX_ELASTIC_ROUNDS {
+                break;
+            }
+        }
+        let e = &mut self.elastic;
         let ze = &e.engine.z[..n];
-        self.solution.iterations += e.engine.iterations;
 
         let mut inf = self.spare_infeasibility.take().unwrap_or_default();
+        let rows = SparseRows {
+            ptr: &self.sp_ptr,
+            col: &self.sp_col,
+            val: &self.sp_val,
+        };
         let classify = |threshold: f64, inf: &mut Infeasibility| {
             inf.lower.clear();
             inf.upper.clear();
             inf.feasible.clear();
             for i in 0..m {
-                let v = linalg::dot(&self.at[i * n..(i + 1) * n], ze);
+                let v = stored_row_value(self.sparse, rows, &self.at, i, ze);
                 let t = threshold * self.rnorm[i].max(1.0);
                 if p.l[i] - v > t {
                     inf.lower.push(i);
@@ -1011,6 +1210,18 @@ impl QpSolver {
             self.solution.status = QpStatus::NumericalFailure;
         }
         Ok(())
+    }
+}
+
+/// `aᵢᵀ z` for row `i` of A as stored by [`QpSolver::store_rows`].
+#[inline(always)]
+fn stored_row_value(sparse: bool, rows: SparseRows<'_>, at: &[f64], i: usize, z: &[f64]) -> f64 {
+    if sparse {
+        let (c, v) = rows.row(i);
+        c.iter().zip(v).map(|(c, v)| v * z[*c as usize]).sum()
+    } else {
+        let n = z.len();
+        linalg::dot(&at[i * n..(i + 1) * n], z)
     }
 }
 

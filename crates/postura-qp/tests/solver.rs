@@ -4,7 +4,7 @@
 mod common;
 
 use clarabel::solver::SolverStatus;
-use common::{clarabel_solve, kkt_residual, random_qp, OwnedQp};
+use common::{clarabel_solve, kkt_residual, random_qp, random_sparse_qp, OwnedQp};
 use nalgebra::{DMatrix, DVector};
 use postura_qp::{ActiveBound, Hessian, QpError, QpProblem, QpSettings, QpSolver, QpStatus};
 use proptest::prelude::*;
@@ -65,6 +65,54 @@ fn random_feasible_qps_match_clarabel() {
             let qp = random_qp(&mut rng, n, m, tight);
             assert_matches_clarabel(&qp, &format!("case {k} rep {rep} ({n}x{m})"));
         }
+    }
+}
+
+#[test]
+fn sparse_rows_match_clarabel_warm_start_and_diagnosis() {
+    // Densities below the sparse-storage threshold: 1–4 non-zeros in rows of 10–60.
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for (n, m, per_row) in [(10, 30, 1), (20, 60, 3), (40, 120, 4), (60, 200, 5)] {
+        for rep in 0..3 {
+            let qp = random_sparse_qp(&mut rng, n, m, per_row);
+            let what = format!("sparse {n}x{m} ({per_row}/row) rep {rep}");
+            assert_matches_clarabel(&qp, &what);
+            // A warm start from the solution's own active set reproduces it.
+            let mut s = QpSolver::default();
+            let sol = s.solve(&qp.problem(), None).unwrap().clone();
+            let warm = s
+                .solve(&qp.problem(), Some(&sol.active_set))
+                .unwrap()
+                .clone();
+            assert_eq!(warm.status, QpStatus::Optimal, "{what}");
+            let dz = warm
+                .z
+                .iter()
+                .zip(&sol.z)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            assert!(dz < 1e-9, "{what}: warm start moved the solution by {dz:e}");
+            assert!(warm.iterations <= sol.iterations, "{what}");
+        }
+        // Infeasible: one sparse row pushed out of reach of the box |z| ≤ 1.
+        let mut qp = random_sparse_qp(&mut rng, n, m, per_row);
+        let reach: f64 = (0..n).map(|j| qp.a[(0, j)].abs()).sum();
+        if reach == 0.0 {
+            continue;
+        }
+        qp.l[0] = reach + 0.5;
+        qp.u[0] = INF;
+        let sol = solve(&qp);
+        assert_eq!(sol.status, QpStatus::Infeasible, "{n}x{m}");
+        let inf = sol.infeasibility.as_ref().unwrap();
+        assert!(inf.lower.contains(&0), "{n}x{m}: {inf:?}");
+        let mut relaxed = qp.clone();
+        for &i in &inf.lower {
+            relaxed.l[i] = -INF;
+        }
+        for &i in &inf.upper {
+            relaxed.u[i] = INF;
+        }
+        assert_eq!(solve(&relaxed).status, QpStatus::Optimal, "{n}x{m}");
     }
 }
 
@@ -418,6 +466,55 @@ fn random_infeasible_qps_have_a_consistent_diagnosis() {
         assert_eq!(solve(&relaxed).status, QpStatus::Optimal, "rep {rep}");
     }
     assert_eq!(infeasible, 12);
+}
+
+#[test]
+fn lazy_and_full_elastic_phases_both_give_valid_diagnoses() {
+    // Both settings must return a partition whose F rows are jointly feasible (relaxing
+    // I_l / I_u makes the QP feasible) and that names the rows pushed out of reach.
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for rep in 0..10 {
+        let (n, m) = (12 + rep, 30 + 3 * rep);
+        let mut qp = if rep % 2 == 0 {
+            random_qp(&mut rng, n, m, 1)
+        } else {
+            random_sparse_qp(&mut rng, n, m, 3)
+        };
+        let reach: f64 = (0..n).map(|j| qp.a[(1, j)].abs()).sum();
+        qp.u[1] = -reach - 0.25;
+        qp.l[1] = -INF;
+        for lazy in [true, false] {
+            let mut s = QpSolver::new(QpSettings {
+                lazy_elastic: lazy,
+                ..QpSettings::default()
+            });
+            let sol = s.solve(&qp.problem(), None).unwrap().clone();
+            assert_eq!(sol.status, QpStatus::Infeasible, "rep {rep} lazy {lazy}");
+            let inf = sol.infeasibility.as_ref().unwrap();
+            assert!(inf.upper.contains(&1), "rep {rep} lazy {lazy}: {inf:?}");
+            assert_eq!(inf.lower.len() + inf.upper.len() + inf.feasible.len(), m);
+            let mut relaxed = qp.clone();
+            for &i in &inf.lower {
+                relaxed.l[i] = -INF;
+            }
+            for &i in &inf.upper {
+                relaxed.u[i] = INF;
+            }
+            assert_eq!(
+                solve(&relaxed).status,
+                QpStatus::Optimal,
+                "rep {rep} lazy {lazy}"
+            );
+            // The elastic point holds the F rows (within the tolerance) and the bounds.
+            let az = &qp.a * DVector::from_column_slice(&inf.z);
+            for &i in &inf.feasible {
+                assert!(
+                    az[i] >= qp.l[i] - 1e-6 && az[i] <= qp.u[i] + 1e-6,
+                    "rep {rep} lazy {lazy}: F row {i} violated at the elastic point"
+                );
+            }
+        }
+    }
 }
 
 #[test]

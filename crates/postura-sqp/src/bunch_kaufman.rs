@@ -24,6 +24,9 @@ pub struct BunchKaufman {
 
 impl BunchKaufman {
     /// Factors the symmetric matrix `a` (its lower triangle is read).
+    ///
+    /// Only the lower triangle of the trailing matrix is kept up to date, and every update
+    /// runs down contiguous columns (the column-major storage), as LAPACK's `dsytf2` does.
     pub fn factor(&mut self, a: &DMatrix<f64>) {
         let n = a.nrows();
         if self.work.nrows() != n {
@@ -31,40 +34,41 @@ impl BunchKaufman {
             self.l = DMatrix::zeros(n, n);
             self.b = DMatrix::zeros(n, n);
         }
-        let w = &mut self.work;
-        for j in 0..n {
-            for i in j..n {
-                w[(i, j)] = a[(i, j)];
-                w[(j, i)] = a[(i, j)];
-            }
-        }
+        self.work.copy_from(a);
         self.l.fill(0.0);
         self.b.fill(0.0);
         self.perm.clear();
         self.perm.extend(0..n);
         self.blocks.clear();
+        let w = self.work.as_mut_slice();
+        let l = self.l.as_mut_slice();
+        // Lower-triangle entry (i, j), i ≥ j.
+        let at = |i: usize, j: usize| j * n + i;
         let mut k = 0;
         while k < n {
-            let absakk = w[(k, k)].abs();
+            let absakk = w[at(k, k)].abs();
             let (mut imax, mut colmax) = (k, 0.0);
             for i in k + 1..n {
-                if w[(i, k)].abs() > colmax {
-                    colmax = w[(i, k)].abs();
+                let v = w[at(i, k)].abs();
+                if v > colmax {
+                    colmax = v;
                     imax = i;
                 }
             }
             let mut size = 1;
             let mut kp = k;
             if absakk.max(colmax) > 0.0 && absakk < ALPHA * colmax {
+                // Largest off-diagonal entry of row/column imax in the trailing matrix.
                 let mut rowmax: f64 = 0.0;
-                for j in k..n {
-                    if j != imax {
-                        rowmax = rowmax.max(w[(imax, j)].abs());
-                    }
+                for j in k..imax {
+                    rowmax = rowmax.max(w[at(imax, j)].abs());
+                }
+                for i in imax + 1..n {
+                    rowmax = rowmax.max(w[at(i, imax)].abs());
                 }
                 if absakk * rowmax >= ALPHA * colmax * colmax {
                     kp = k;
-                } else if w[(imax, imax)].abs() >= ALPHA * rowmax {
+                } else if w[at(imax, imax)].abs() >= ALPHA * rowmax {
                     kp = imax;
                 } else {
                     kp = imax;
@@ -73,53 +77,54 @@ impl BunchKaufman {
             }
             let kk = k + size - 1;
             if kp != kk {
-                swap_sym(w, kk, kp);
+                swap_sym_lower(w, n, k, kk, kp);
                 self.perm.swap(kk, kp);
                 for j in 0..k {
-                    self.l.swap((kk, j), (kp, j));
+                    l.swap(at(kk, j), at(kp, j));
                 }
             }
             if size == 1 {
-                let d = w[(k, k)];
-                self.l[(k, k)] = 1.0;
+                let d = w[at(k, k)];
+                l[at(k, k)] = 1.0;
                 self.b[(k, k)] = d;
                 if d != 0.0 {
+                    let inv = 1.0 / d;
                     for i in k + 1..n {
-                        self.l[(i, k)] = w[(i, k)] / d;
+                        l[at(i, k)] = w[at(i, k)] * inv;
                     }
+                    let lk = &l[at(0, k)..at(0, k) + n];
                     for j in k + 1..n {
-                        let ljd = self.l[(j, k)] * d;
+                        let ljd = lk[j] * d;
                         if ljd == 0.0 {
                             continue;
                         }
-                        for i in j..n {
-                            let v = w[(i, j)] - self.l[(i, k)] * ljd;
-                            w[(i, j)] = v;
-                            w[(j, i)] = v;
+                        let col = &mut w[at(j, j)..at(0, j) + n];
+                        for (c, li) in col.iter_mut().zip(&lk[j..]) {
+                            *c -= li * ljd;
                         }
                     }
                 }
             } else {
-                let (d11, d21, d22) = (w[(k, k)], w[(k + 1, k)], w[(k + 1, k + 1)]);
+                let (d11, d21, d22) = (w[at(k, k)], w[at(k + 1, k)], w[at(k + 1, k + 1)]);
                 let det = d11 * d22 - d21 * d21;
                 let (i11, i21, i22) = (d22 / det, -d21 / det, d11 / det);
-                self.l[(k, k)] = 1.0;
-                self.l[(k + 1, k + 1)] = 1.0;
+                l[at(k, k)] = 1.0;
+                l[at(k + 1, k + 1)] = 1.0;
                 self.b[(k, k)] = d11;
                 self.b[(k + 1, k)] = d21;
                 self.b[(k, k + 1)] = d21;
                 self.b[(k + 1, k + 1)] = d22;
                 for i in k + 2..n {
-                    let (a1, a2) = (w[(i, k)], w[(i, k + 1)]);
-                    self.l[(i, k)] = a1 * i11 + a2 * i21;
-                    self.l[(i, k + 1)] = a1 * i21 + a2 * i22;
+                    let (a1, a2) = (w[at(i, k)], w[at(i, k + 1)]);
+                    l[at(i, k)] = a1 * i11 + a2 * i21;
+                    l[at(i, k + 1)] = a1 * i21 + a2 * i22;
                 }
+                let (lk, lk1) = l[at(0, k)..at(0, k) + 2 * n].split_at(n);
                 for j in k + 2..n {
-                    let (a1, a2) = (w[(j, k)], w[(j, k + 1)]);
-                    for i in j..n {
-                        let v = w[(i, j)] - self.l[(i, k)] * a1 - self.l[(i, k + 1)] * a2;
-                        w[(i, j)] = v;
-                        w[(j, i)] = v;
+                    let (a1, a2) = (w[at(j, k)], w[at(j, k + 1)]);
+                    let col = &mut w[at(j, j)..at(0, j) + n];
+                    for ((c, l1), l2) in col.iter_mut().zip(&lk[j..]).zip(&lk1[j..]) {
+                        *c -= l1 * a1 + l2 * a2;
                     }
                 }
             }
@@ -129,10 +134,21 @@ impl BunchKaufman {
     }
 }
 
-/// Symmetric swap of rows and columns i and j of a full symmetric matrix.
-fn swap_sym(w: &mut DMatrix<f64>, i: usize, j: usize) {
-    w.swap_rows(i, j);
-    w.swap_columns(i, j);
+/// Symmetric swap of rows and columns p < q of the trailing matrix (indices ≥ k) of a
+/// symmetric matrix stored by its lower triangle (column-major, n × n).
+fn swap_sym_lower(w: &mut [f64], n: usize, k: usize, p: usize, q: usize) {
+    debug_assert!(k <= p && p < q && q < n);
+    let at = |i: usize, j: usize| j * n + i;
+    w.swap(at(p, p), at(q, q));
+    for j in k..p {
+        w.swap(at(p, j), at(q, j));
+    }
+    for j in p + 1..q {
+        w.swap(at(j, p), at(q, j));
+    }
+    for i in q + 1..n {
+        w.swap(at(i, p), at(i, q));
+    }
 }
 
 /// Eigen-decomposition of the symmetric 2×2 [[a, b], [b, c]]: (λ1, λ2, cos, sin), with
@@ -225,6 +241,25 @@ pub fn regularized_factor(
 /// In-place Cholesky H = L Lᵀ into the lower triangle of `l` (upper part zeroed). Returns
 /// false if a pivot falls below `min_pivot`.
 fn cholesky_lower(h: &DMatrix<f64>, min_pivot: f64, l: &mut DMatrix<f64>) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { cholesky_lower_avx2(h, min_pivot, l) };
+        }
+    }
+    cholesky_lower_impl(h, min_pivot, l)
+}
+
+/// [`cholesky_lower_impl`] compiled for AVX2 (its column updates vectorize 4-wide).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn cholesky_lower_avx2(h: &DMatrix<f64>, min_pivot: f64, l: &mut DMatrix<f64>) -> bool {
+    cholesky_lower_impl(h, min_pivot, l)
+}
+
+#[inline(always)]
+fn cholesky_lower_impl(h: &DMatrix<f64>, min_pivot: f64, l: &mut DMatrix<f64>) -> bool {
     // Left-looking, column by column on contiguous columns: column j of L is
     // h[j.., j] − Σ_{k<j} L[j, k] L[j.., k], then scaled by its pivot.
     let n = h.nrows();
@@ -269,8 +304,13 @@ mod tests {
 
     #[test]
     fn factorization_reconstructs_indefinite_matrices() {
-        for seed in 0..20 {
-            let n = 1 + (seed as usize % 9);
+        for seed in 0..24 {
+            let n = match seed {
+                20 => 40,
+                21 => 97,
+                22 => 126,
+                _ => 1 + (seed as usize % 9),
+            };
             let a = random_sym(n, seed);
             let mut bk = BunchKaufman::default();
             bk.factor(&a);

@@ -336,16 +336,7 @@ impl QuasiNewton {
         match self.mode {
             HessianMode::Grouped => {
                 if !manifold.transport_is_identity() {
-                    let mut scratch = std::mem::take(&mut self.scratch);
-                    scratch.resize(self.n, 0.0);
-                    postura_manifold::transport_matrix(
-                        manifold,
-                        x,
-                        z,
-                        &mut self.grouped,
-                        &mut scratch,
-                    );
-                    self.scratch = scratch;
+                    manifold.transport_matrix_blockwise(x, z, &mut self.grouped, &mut self.scratch);
                 }
             }
             HessianMode::Individual => {

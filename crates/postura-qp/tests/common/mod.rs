@@ -92,6 +92,42 @@ pub fn random_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, tight: usize) -> Owne
     }
 }
 
+/// A random feasible QP whose rows have `per_row` non-zeros each (at random columns): the
+/// sparse storage of the solver is used below 30% density.
+pub fn random_sparse_qp(rng: &mut ChaCha8Rng, n: usize, m: usize, per_row: usize) -> OwnedQp {
+    let mut qp = random_qp(rng, n, m, 0);
+    let z0: Vec<f64> = (0..n).map(|_| rng.gen_range(-0.8..0.8)).collect();
+    for i in 0..m {
+        let keep: Vec<usize> = (0..per_row).map(|_| rng.gen_range(0..n)).collect();
+        for j in 0..n {
+            if !keep.contains(&j) {
+                qp.a[(i, j)] = 0.0;
+            }
+        }
+        // Bounds around a point that satisfies the sparse rows.
+        let v: f64 = (0..n).map(|j| qp.a[(i, j)] * z0[j]).sum();
+        match rng.gen_range(0..4) {
+            0 => {
+                qp.l[i] = v;
+                qp.u[i] = v;
+            }
+            1 => {
+                qp.l[i] = v - rng.gen_range(0.0..0.3);
+                qp.u[i] = f64::INFINITY;
+            }
+            2 => {
+                qp.l[i] = f64::NEG_INFINITY;
+                qp.u[i] = v + rng.gen_range(0.0..0.3);
+            }
+            _ => {
+                qp.l[i] = v - rng.gen_range(0.0..0.3);
+                qp.u[i] = v + rng.gen_range(0.0..0.3);
+            }
+        }
+    }
+    qp
+}
+
 /// KKT residual computed independently of the solver (with nalgebra):
 /// max of stationarity, primal violation, wrong-sign multipliers and complementarity.
 pub fn kkt_residual(qp: &OwnedQp, sol: &QpSolution) -> f64 {

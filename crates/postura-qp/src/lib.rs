@@ -46,8 +46,8 @@
 //!
 //! With [`QpSettings::lazy_elastic`] (the default), slacks are given at first only to the
 //! rows of the failed solve's infeasibility certificate (the violated constraint and the
-//! working-set rows its dual ray combines), every other row held hard, and the elastic
-//! problem starts from the failed solve's working set. When that smaller problem is itself
+//! working-set rows its dual ray combines), every other row held hard. When that smaller
+//! problem is itself
 //! infeasible, the rows of its own certificate get slacks too, round after round (then all
 //! rows, as above). `F` stays jointly feasible either way: the elastic point satisfies it.
 //!
@@ -201,6 +201,11 @@ pub struct Infeasibility {
     pub feasible: Vec<usize>,
     /// The elastic-phase point (the bounds `zl ≤ z ≤ zu` always hold there).
     pub z: Vec<f64>,
+    /// The elastic phase's final working set, in the problem's rows and bounds (a row is
+    /// listed on the side its elastic row is active; relaxed rows are in `lower`/`upper`).
+    /// With the sets, a warm start for the next diagnosis of a similar problem
+    /// ([`QpSolver::set_diagnosis_warm_start`]).
+    pub active_set: ActiveSet,
 }
 
 /// Result of a solve.
@@ -474,6 +479,9 @@ struct ElasticWork {
     first_row: Vec<u32>,
     /// Certificate rows of the last infeasible run (problem row indices).
     cert: Vec<u32>,
+    /// Rows relaxed in the diagnosis warm start, and whether one is used.
+    relaxed: Vec<bool>,
+    warm: bool,
     src: Vec<u32>,
     idx: Vec<u32>,
     coef: Vec<f64>,
@@ -502,6 +510,9 @@ pub struct QpSolver {
     at: Vec<f64>,
     rnorm: Vec<f64>,
     rnorm_inv: Vec<f64>,
+    /// Warm start of the next diagnosis (valid when `diag_warm_set`).
+    diag_warm: Infeasibility,
+    diag_warm_set: bool,
     /// Whether the rows are used compressed ([`SPARSE_DENSITY`]), and their compression.
     sparse: bool,
     sp_ptr: Vec<u32>,
@@ -537,6 +548,8 @@ impl QpSolver {
             at: Vec::new(),
             rnorm: Vec::new(),
             rnorm_inv: Vec::new(),
+            diag_warm: Infeasibility::default(),
+            diag_warm_set: false,
             sparse: false,
             sp_ptr: Vec::new(),
             sp_col: Vec::new(),
@@ -556,6 +569,30 @@ impl QpSolver {
         &mut self.settings
     }
 
+    /// Warm-starts the infeasibility diagnosis of the next [`QpSolver::solve`] only (if that
+    /// solve is infeasible) from a previous diagnosis of a similar problem, its rows
+    /// renumbered to the next problem's: its relaxed rows get slacks from the start and its
+    /// elastic working set is the initial one. Entries out of range are ignored; `None`
+    /// clears a pending warm start.
+    pub fn set_diagnosis_warm_start(&mut self, previous: Option<&Infeasibility>) {
+        match previous {
+            Some(p) => {
+                self.diag_warm.lower.clone_from(&p.lower);
+                self.diag_warm.upper.clone_from(&p.upper);
+                self.diag_warm
+                    .active_set
+                    .rows
+                    .clone_from(&p.active_set.rows);
+                self.diag_warm
+                    .active_set
+                    .bounds
+                    .clone_from(&p.active_set.bounds);
+                self.diag_warm_set = true;
+            }
+            None => self.diag_warm_set = false,
+        }
+    }
+
     /// The last solution (also returned by [`QpSolver::solve`]).
     pub fn solution(&self) -> &QpSolution {
         &self.solution
@@ -570,18 +607,29 @@ impl QpSolver {
         problem: &QpProblem<'_>,
         warm_start: Option<&ActiveSet>,
     ) -> Result<&QpSolution, QpError> {
+        let result = self.dispatch(problem, warm_start);
+        // A diagnosis warm start serves one solve only.
+        self.diag_warm_set = false;
+        result?;
+        Ok(&self.solution)
+    }
+
+    /// Runs [`QpSolver::solve_impl`], compiled for AVX2 + FMA when the CPU has them.
+    fn dispatch(
+        &mut self,
+        problem: &QpProblem<'_>,
+        warm_start: Option<&ActiveSet>,
+    ) -> Result<(), QpError> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma")
             {
                 // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                unsafe { self.solve_avx2_fma(problem, warm_start)? };
-                return Ok(&self.solution);
+                return unsafe { self.solve_avx2_fma(problem, warm_start) };
             }
         }
-        self.solve_impl(problem, warm_start)?;
-        Ok(&self.solution)
+        self.solve_impl(problem, warm_start)
     }
 
     /// [`QpSolver::solve_impl`] compiled with AVX2 and FMA enabled (the kernels, which use
@@ -1038,12 +1086,55 @@ impl QpSolver {
             }
         }
         for k in 0..ms {
+            if e.warm && e.relaxed[e.slack_row[k] as usize] {
+                continue; // relaxed in the warm start: its slack is expected positive
+            }
             e.initial.push(Act {
                 idx: (me + n + k) as u32,
                 sign: 1.0,
                 eq: false,
                 b: 0.0,
             });
+        }
+        if e.warm {
+            // The previous diagnosis's elastic working set.
+            let w = &self.diag_warm.active_set;
+            for (j, side) in w.bounds.iter().enumerate() {
+                let (sign, b) = match side {
+                    ActiveBound::Lower if p.zl[j] > f64::NEG_INFINITY => (1.0, p.zl[j]),
+                    ActiveBound::Upper if p.zu[j] < f64::INFINITY => (-1.0, -p.zu[j]),
+                    _ => continue,
+                };
+                e.initial.push(Act {
+                    idx: (me + j) as u32,
+                    sign,
+                    eq: false,
+                    b,
+                });
+            }
+            for (i, side) in w.rows.iter().enumerate() {
+                let r = e.first_row[i];
+                if r == u32::MAX {
+                    continue;
+                }
+                let (l, u) = (p.l[i], p.u[i]);
+                let lower = match side {
+                    ActiveBound::Lower | ActiveBound::Equality if l > f64::NEG_INFINITY => true,
+                    ActiveBound::Upper if u < f64::INFINITY => false,
+                    _ => continue,
+                };
+                let (r, sign, b) = match (e.slack_of[i] == u32::MAX, lower) {
+                    (_, true) => (r, 1.0, l),
+                    (true, false) => (r, -1.0, -u),
+                    (false, false) => (r + u32::from(l > f64::NEG_INFINITY), -1.0, -u),
+                };
+                e.initial.push(Act {
+                    idx: r,
+                    sign,
+                    eq: false,
+                    b,
+                });
+            }
         }
         // J of the elastic Hessian blockdiag(ρ H / h, ρ I): blockdiag(√(h/ρ) J, I/√ρ), where
         // J (any factor with J Jᵀ = H⁻¹) is the main phase's current one.
@@ -1115,13 +1206,29 @@ impl QpSolver {
         e.slack_of.resize(m, u32::MAX);
         e.slack_row.clear();
         e.cert.clear();
+        e.relaxed.clear();
+        e.relaxed.resize(m, false);
+        let warm = self.diag_warm_set
+            && self.diag_warm.active_set.rows.len() == m
+            && self.diag_warm.active_set.bounds.len() == n;
+        e.warm = warm;
+        if warm {
+            // The previously relaxed rows get slacks from the start.
+            for &i in self.diag_warm.lower.iter().chain(&self.diag_warm.upper) {
+                if i < m {
+                    e.relaxed[i] = true;
+                    e.cert.push(i as u32);
+                }
+            }
+        }
         if self.settings.lazy_elastic {
             self.engine.certificate_rows(&mut e.cert);
         }
         let mut full = !self.settings.lazy_elastic;
-        for round in 0..=MAX_ELASTIC_ROUNDS {
+        // The last round (full, cold) is the retry of a failed warm-started full round.
+        for round in 0..MAX_ELASTIC_ROUNDS + 2 {
             let e = &mut self.elastic;
-            if round == MAX_ELASTIC_ROUNDS {
+            if round >= MAX_ELASTIC_ROUNDS {
                 full = true;
             }
             if full {
@@ -1161,14 +1268,16 @@ impl QpSolver {
                     }
                     e.cert = cert;
                 }
+                _ if self.elastic.warm => {
+                    // A warm start that leads nowhere: retry cold, with every row.
+                    self.elastic.warm = false;
+                    full = true;
+                }
                 _ if !full => full = true,
                 _ => {
                     // Even the fully elastic problem failed: keep its last point.
                     break;
                 }
-            }
-            if full && round == MAX_ELASTIC_ROUNDS {
-                break;
             }
         }
         let e = &mut self.elastic;
@@ -1201,6 +1310,27 @@ impl QpSolver {
             || classify(10.0 * self.settings.primal_tolerance, &mut inf);
         inf.z.clear();
         inf.z.extend_from_slice(ze);
+        {
+            let me = e.src.len();
+            let set = &mut inf.active_set;
+            set.rows.clear();
+            set.rows.resize(m, ActiveBound::Inactive);
+            set.bounds.clear();
+            set.bounds.resize(n, ActiveBound::Inactive);
+            for a in &e.engine.act {
+                let idx = a.idx as usize;
+                let side = if a.sign > 0.0 {
+                    ActiveBound::Lower
+                } else {
+                    ActiveBound::Upper
+                };
+                if idx < me {
+                    set.rows[e.src[idx] as usize] = side;
+                } else if idx < me + n {
+                    set.bounds[idx - me] = side;
+                }
+            }
+        }
         self.solution.z.clear();
         self.solution.z.extend_from_slice(ze);
         if found {

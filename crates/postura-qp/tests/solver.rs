@@ -518,6 +518,70 @@ fn lazy_and_full_elastic_phases_both_give_valid_diagnoses() {
 }
 
 #[test]
+fn diagnosis_warm_start_gives_a_valid_diagnosis_of_a_perturbed_problem() {
+    let mut rng = ChaCha8Rng::seed_from_u64(33);
+    let mut warm_total = 0;
+    let mut cold_total = 0;
+    for rep in 0..8 {
+        let (n, m) = (15, 40);
+        let mut qp = random_qp(&mut rng, n, m, 0);
+        for i in 0..2 {
+            let reach: f64 = (0..n).map(|j| qp.a[(i, j)].abs()).sum();
+            qp.l[i] = reach + 0.5;
+            qp.u[i] = INF;
+        }
+        let mut s = QpSolver::default();
+        let first = s.solve(&qp.problem(), None).unwrap().clone();
+        assert_eq!(first.status, QpStatus::Infeasible);
+        let inf = first.infeasibility.clone().unwrap();
+        assert_eq!(inf.active_set.rows.len(), m);
+        assert_eq!(inf.active_set.bounds.len(), n);
+        // A nearby problem (as from one SQP iteration to the next).
+        let mut next = qp.clone();
+        for v in next.g.iter_mut() {
+            *v += rng.gen_range(-0.05..0.05);
+        }
+        for i in 2..m {
+            if next.l[i].is_finite() {
+                next.l[i] -= rng.gen_range(0.0..0.02);
+            }
+        }
+        let cold = s.solve(&next.problem(), None).unwrap().clone();
+        s.set_diagnosis_warm_start(Some(&inf));
+        let warm = s.solve(&next.problem(), None).unwrap().clone();
+        for (sol, what) in [(&cold, "cold"), (&warm, "warm")] {
+            assert_eq!(sol.status, QpStatus::Infeasible, "rep {rep} {what}");
+            let d = sol.infeasibility.as_ref().unwrap();
+            assert!(
+                d.lower.contains(&0) && d.lower.contains(&1),
+                "rep {rep} {what}"
+            );
+            let mut relaxed = next.clone();
+            for &i in &d.lower {
+                relaxed.l[i] = -INF;
+            }
+            for &i in &d.upper {
+                relaxed.u[i] = INF;
+            }
+            assert_eq!(
+                solve(&relaxed).status,
+                QpStatus::Optimal,
+                "rep {rep} {what}"
+            );
+        }
+        warm_total += warm.iterations;
+        cold_total += cold.iterations;
+        // The warm start served one solve only: the next one is cold again.
+        let again = s.solve(&next.problem(), None).unwrap().clone();
+        assert_eq!(again.iterations, cold.iterations, "rep {rep}");
+    }
+    assert!(
+        warm_total < cold_total,
+        "warm {warm_total} vs cold {cold_total} iterations"
+    );
+}
+
+#[test]
 fn warm_start_reproduces_the_solution_and_saves_iterations() {
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     for rep in 0..5 {

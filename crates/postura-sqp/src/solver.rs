@@ -10,7 +10,7 @@ use crate::result::{IterationRecord, KktResiduals, Phase, SolveResult, SolveStat
 use crate::settings::{HessianMode, HessianUpdate, SqpSettings};
 use nalgebra::DMatrix;
 use postura_manifold::Manifold;
-use postura_qp::{ActiveBound, ActiveSet, Hessian, QpProblem, QpSolver, QpStatus};
+use postura_qp::{ActiveBound, ActiveSet, Hessian, Infeasibility, QpProblem, QpSolver, QpStatus};
 use std::time::Instant;
 
 /// Which rows of the restoration problem (20)–(21) are relaxed.
@@ -96,6 +96,13 @@ struct Workspace {
     tmp: Vec<f64>,
     active: Option<ActiveSet>,
     active_rest: Option<ActiveSet>,
+    /// The last diagnosis of an infeasible main QP, in problem rows (m + k): the warm start
+    /// of the next one within the same restoration phase.
+    diag: Option<Infeasibility>,
+    /// Its renumbering to the current QP's rows.
+    diag_qp: Infeasibility,
+    /// QP row of each problem row (u32::MAX when left out).
+    qp_index: Vec<u32>,
     best_x: Vec<f64>,
     best_lambda: Vec<f64>,
     linear_rows: Vec<bool>,
@@ -235,6 +242,9 @@ impl SqpSolver {
                 tmp: vec![0.0; n],
                 active: None,
                 active_rest: None,
+                diag: None,
+                diag_qp: Infeasibility::default(),
+                qp_index: Vec::new(),
                 best_x: vec![0.0; r],
                 best_lambda: vec![0.0; m],
                 linear_rows: Vec::new(),
@@ -258,6 +268,7 @@ impl SqpSolver {
         ws.linear_rows = problem.linear_rows();
         ws.active = None;
         ws.active_rest = None;
+        ws.diag = None;
     }
 
     fn make_hessian(
@@ -765,6 +776,46 @@ impl SqpSolver {
             zl: &ws.zl,
             zu: &ws.zu,
         };
+        // Diagnosis warm start: the previous diagnosis, renumbered to this QP's rows.
+        let diag_warm = match (&ws.diag, kind) {
+            (Some(d), QpKind::Main) if soc_shift.is_none() => {
+                ws.qp_index.clear();
+                ws.qp_index.resize(m + k, u32::MAX);
+                for (q, &i) in ws.qp_rows.iter().enumerate() {
+                    ws.qp_index[i] = q as u32;
+                }
+                for t in 0..k {
+                    ws.qp_index[m + t] = (r + t) as u32;
+                }
+                let map = |list: &[usize], out: &mut Vec<usize>| {
+                    out.clear();
+                    out.extend(
+                        list.iter()
+                            .map(|&i| ws.qp_index[i])
+                            .filter(|&q| q != u32::MAX)
+                            .map(|q| q as usize),
+                    );
+                };
+                map(&d.lower, &mut ws.diag_qp.lower);
+                map(&d.upper, &mut ws.diag_qp.upper);
+                let rows = &mut ws.diag_qp.active_set.rows;
+                rows.clear();
+                rows.resize(r + k, ActiveBound::Inactive);
+                for (i, side) in d.active_set.rows.iter().enumerate() {
+                    let q = ws.qp_index[i];
+                    if q != u32::MAX {
+                        rows[q as usize] = *side;
+                    }
+                }
+                ws.diag_qp
+                    .active_set
+                    .bounds
+                    .clone_from(&d.active_set.bounds);
+                Some(&ws.diag_qp)
+            }
+            _ => None,
+        };
+        self.qp.set_diagnosis_warm_start(diag_warm);
         let res = self.qp.solve(&qp, has_warm.then_some(&ws.warm));
         stats.qp_solves += 1;
         let outcome = match res {
@@ -805,6 +856,22 @@ impl SqpSolver {
                 }
                 QpStatus::Infeasible => {
                     let map = &ws.qp_rows;
+                    if let (QpKind::Main, None, Some(d)) =
+                        (kind, soc_shift, sol.infeasibility.as_ref())
+                    {
+                        let g = ws.diag.get_or_insert_with(Infeasibility::default);
+                        let to_global = |q: usize| if q < r { map[q] } else { m + q - r };
+                        g.lower.clear();
+                        g.lower.extend(d.lower.iter().map(|&q| to_global(q)));
+                        g.upper.clear();
+                        g.upper.extend(d.upper.iter().map(|&q| to_global(q)));
+                        g.active_set.rows.clear();
+                        g.active_set.rows.resize(m + k, ActiveBound::Inactive);
+                        for (q, side) in d.active_set.rows.iter().enumerate() {
+                            g.active_set.rows[to_global(q)] = *side;
+                        }
+                        g.active_set.bounds.clone_from(&d.active_set.bounds);
+                    }
                     self.pending_sets = sol.infeasibility.as_ref().map(|d| RestorationSets {
                         lower: d
                             .lower
@@ -1549,6 +1616,7 @@ impl SqpSolver {
             match self.assemble_and_solve(problem, hmain, QpKind::Main, *rho, None, None, stats) {
                 QpOutcome::Optimal => {
                     self.current_sets = None;
+                    self.ws.diag = None;
                     return Ok(());
                 }
                 QpOutcome::Infeasible => {

@@ -44,6 +44,18 @@
 //! [`QpSettings::elastic_tolerance`]` · max(1, ‖aᵢ‖)` form `I_l` (`I_u`); the other rows form
 //! `F` ([`Infeasibility`]).
 //!
+//! With [`QpSettings::lazy_elastic`] (the default), slacks are given at first only to the
+//! rows of the failed solve's infeasibility certificate (the violated constraint and the
+//! working-set rows its dual ray combines), every other row held hard. When that smaller
+//! problem is itself
+//! infeasible, the rows of its own certificate get slacks too, round after round (then all
+//! rows, as above). `F` stays jointly feasible either way: the elastic point satisfies it.
+//!
+//! # Sparse rows
+//!
+//! When fewer than 30% of the entries of `A` are non-zero, its rows are stored compressed
+//! and the violation scans and `Jᵀn` products visit only the non-zeros.
+//!
 //! # Workspace
 //!
 //! [`QpSolver`] owns every buffer; repeated solves with the same sizes do not allocate
@@ -59,7 +71,7 @@
 mod engine;
 mod linalg;
 
-use engine::{Act, Data, Engine, Outcome, Rows, Tol};
+use engine::{Act, Data, Engine, Outcome, Rows, SparseRows, Tol};
 use nalgebra::DMatrixView;
 
 /// The Hessian of the QP objective.
@@ -111,6 +123,10 @@ pub struct QpSettings {
     pub dual_tolerance: f64,
     /// Solve the elastic problem to diagnose infeasibility (`I_l`, `I_u`, `F`). Default true.
     pub diagnose_infeasibility: bool,
+    /// Give elastic slacks first only to the rows of the infeasibility certificate, adding
+    /// rows round by round while the elastic problem stays infeasible (see
+    /// [`QpSolver::solve`]); `false` gives every row a slack at once. Default true.
+    pub lazy_elastic: bool,
     /// Regularization ρ of the elastic problem. Default `1e-6`.
     pub elastic_regularization: f64,
     /// Violation threshold (times `max(1, ‖aᵢ‖)`) above which a row is declared infeasible
@@ -128,6 +144,7 @@ impl Default for QpSettings {
             dependency_tolerance: 1e-10,
             dual_tolerance: 1e-12,
             diagnose_infeasibility: true,
+            lazy_elastic: true,
             elastic_regularization: 1e-6,
             elastic_tolerance: 1e-6,
             symmetry_tolerance: 1e-10,
@@ -184,6 +201,11 @@ pub struct Infeasibility {
     pub feasible: Vec<usize>,
     /// The elastic-phase point (the bounds `zl ≤ z ≤ zu` always hold there).
     pub z: Vec<f64>,
+    /// The elastic phase's final working set, in the problem's rows and bounds (a row is
+    /// listed on the side its elastic row is active; relaxed rows are in `lower`/`upper`).
+    /// With the sets, a warm start for the next diagnosis of a similar problem
+    /// ([`QpSolver::set_diagnosis_warm_start`]).
+    pub active_set: ActiveSet,
 }
 
 /// Result of a solve.
@@ -450,7 +472,16 @@ fn check_bounds(
 #[derive(Default, Debug)]
 struct ElasticWork {
     engine: Engine,
+    /// Rows given a slack, in slack order; `slack_of[i]` is row i's slack (or u32::MAX).
     slack_row: Vec<u32>,
+    slack_of: Vec<u32>,
+    /// Index of row i's first elastic row (or u32::MAX).
+    first_row: Vec<u32>,
+    /// Certificate rows of the last infeasible run (problem row indices).
+    cert: Vec<u32>,
+    /// Rows relaxed in the diagnosis warm start, and whether one is used.
+    relaxed: Vec<bool>,
+    warm: bool,
     src: Vec<u32>,
     idx: Vec<u32>,
     coef: Vec<f64>,
@@ -479,9 +510,23 @@ pub struct QpSolver {
     at: Vec<f64>,
     rnorm: Vec<f64>,
     rnorm_inv: Vec<f64>,
+    /// Warm start of the next diagnosis (valid when `diag_warm_set`).
+    diag_warm: Infeasibility,
+    diag_warm_set: bool,
+    /// Whether the rows are used compressed ([`SPARSE_DENSITY`]), and their compression.
+    sparse: bool,
+    sp_ptr: Vec<u32>,
+    sp_col: Vec<u32>,
+    sp_val: Vec<f64>,
     initial: Vec<Act>,
     tmp: Vec<f64>,
 }
+
+/// Rounds of the lazy elastic phase before every row is given a slack.
+const MAX_ELASTIC_ROUNDS: usize = 6;
+
+/// Fraction of non-zero entries of A below which the rows are used compressed.
+const SPARSE_DENSITY: f64 = 0.3;
 
 impl Default for QpSolver {
     fn default() -> Self {
@@ -503,6 +548,12 @@ impl QpSolver {
             at: Vec::new(),
             rnorm: Vec::new(),
             rnorm_inv: Vec::new(),
+            diag_warm: Infeasibility::default(),
+            diag_warm_set: false,
+            sparse: false,
+            sp_ptr: Vec::new(),
+            sp_col: Vec::new(),
+            sp_val: Vec::new(),
             initial: Vec::new(),
             tmp: Vec::new(),
         }
@@ -516,6 +567,30 @@ impl QpSolver {
     /// The settings, to change them between solves.
     pub fn settings_mut(&mut self) -> &mut QpSettings {
         &mut self.settings
+    }
+
+    /// Warm-starts the infeasibility diagnosis of the next [`QpSolver::solve`] only (if that
+    /// solve is infeasible) from a previous diagnosis of a similar problem, its rows
+    /// renumbered to the next problem's: its relaxed rows get slacks from the start and its
+    /// elastic working set is the initial one. Entries out of range are ignored; `None`
+    /// clears a pending warm start.
+    pub fn set_diagnosis_warm_start(&mut self, previous: Option<&Infeasibility>) {
+        match previous {
+            Some(p) => {
+                self.diag_warm.lower.clone_from(&p.lower);
+                self.diag_warm.upper.clone_from(&p.upper);
+                self.diag_warm
+                    .active_set
+                    .rows
+                    .clone_from(&p.active_set.rows);
+                self.diag_warm
+                    .active_set
+                    .bounds
+                    .clone_from(&p.active_set.bounds);
+                self.diag_warm_set = true;
+            }
+            None => self.diag_warm_set = false,
+        }
     }
 
     /// The last solution (also returned by [`QpSolver::solve`]).
@@ -532,18 +607,29 @@ impl QpSolver {
         problem: &QpProblem<'_>,
         warm_start: Option<&ActiveSet>,
     ) -> Result<&QpSolution, QpError> {
+        let result = self.dispatch(problem, warm_start);
+        // A diagnosis warm start serves one solve only.
+        self.diag_warm_set = false;
+        result?;
+        Ok(&self.solution)
+    }
+
+    /// Runs [`QpSolver::solve_impl`], compiled for AVX2 + FMA when the CPU has them.
+    fn dispatch(
+        &mut self,
+        problem: &QpProblem<'_>,
+        warm_start: Option<&ActiveSet>,
+    ) -> Result<(), QpError> {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma")
             {
                 // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                unsafe { self.solve_avx2_fma(problem, warm_start)? };
-                return Ok(&self.solution);
+                return unsafe { self.solve_avx2_fma(problem, warm_start) };
             }
         }
-        self.solve_impl(problem, warm_start)?;
-        Ok(&self.solution)
+        self.solve_impl(problem, warm_start)
     }
 
     /// [`QpSolver::solve_impl`] compiled with AVX2 and FMA enabled (the kernels, which use
@@ -568,28 +654,10 @@ impl QpSolver {
     ) -> Result<(), QpError> {
         self.validate(problem, warm_start)?;
         let (n, m) = (problem.n(), problem.m());
+        self.store_rows(problem)?;
         self.factorize(problem)?;
         self.engine.prepare(n, m);
         invert_upper_into(&self.ufac, n, &mut self.engine.j);
-
-        // Rows of A stored contiguously, and their norms.
-        self.at.resize(n * m, 0.0);
-        self.rnorm.resize(m, 0.0);
-        self.rnorm_inv.resize(m, 0.0);
-        if m > 0 {
-            for j in 0..n {
-                let col = problem.a.column(j);
-                for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
-                    *dst = *v;
-                }
-            }
-        }
-        for i in 0..m {
-            let row = &self.at[i * n..(i + 1) * n];
-            let nr = linalg::norm2(row);
-            self.rnorm[i] = nr;
-            self.rnorm_inv[i] = if nr > 0.0 { 1.0 / nr } else { 1.0 };
-        }
 
         // Initial working set: equalities (bounds, then rows), then the warm start.
         self.initial.clear();
@@ -632,6 +700,11 @@ impl QpSolver {
                 at: &self.at,
                 src: None,
                 extra: None,
+                sparse: self.sparse.then(|| SparseRows {
+                    ptr: &self.sp_ptr,
+                    col: &self.sp_col,
+                    val: &self.sp_val,
+                }),
                 rnorm_inv: &self.rnorm_inv,
                 l,
                 u,
@@ -691,6 +764,83 @@ impl QpSolver {
         }
         let obj = objective(&self.ufac, problem.g, &self.solution.z, &mut self.tmp);
         self.solution.objective = obj;
+        Ok(())
+    }
+
+    /// Stores the rows of A for the engine, with their norms: compressed when A is sparse
+    /// enough ([`SPARSE_DENSITY`]), else contiguously (Aᵀ). Reads A by columns only
+    /// (its storage order), twice at most.
+    #[inline(always)]
+    fn store_rows(&mut self, problem: &QpProblem<'_>) -> Result<(), QpError> {
+        let (n, m) = (problem.n(), problem.m());
+        self.rnorm.clear();
+        self.rnorm.resize(m, 0.0);
+        self.rnorm_inv.resize(m, 0.0);
+        self.sp_ptr.clear();
+        self.sp_ptr.resize(m + 1, 0);
+        let mut nnz = 0usize;
+        if m > 0 {
+            // Pass 1: squared norms and non-zeros per row (counts in sp_ptr[i + 1]).
+            for j in 0..n {
+                let col = problem.a.column(j);
+                let col = col.as_slice();
+                let mut ok = true;
+                for (i, v) in col.iter().enumerate() {
+                    if *v != 0.0 {
+                        ok &= v.is_finite();
+                        self.rnorm[i] += v * v;
+                        self.sp_ptr[i + 1] += 1;
+                        nnz += 1;
+                    }
+                }
+                if !ok {
+                    let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                    return Err(QpError::NotFiniteEntry {
+                        what: "constraint matrix",
+                        row: i,
+                        col: j,
+                    });
+                }
+            }
+        }
+        for i in 0..m {
+            let nr = self.rnorm[i].sqrt();
+            self.rnorm[i] = nr;
+            self.rnorm_inv[i] = if nr > 0.0 { 1.0 / nr } else { 1.0 };
+        }
+        self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
+        if self.sparse {
+            for i in 0..m {
+                self.sp_ptr[i + 1] += self.sp_ptr[i];
+            }
+            self.sp_col.resize(nnz, 0);
+            self.sp_val.resize(nnz, 0.0);
+            // Pass 2: scatter by columns; sp_ptr[i] walks to the end of row i, then shifts back.
+            for j in 0..n {
+                let col = problem.a.column(j);
+                for (i, v) in col.as_slice().iter().enumerate() {
+                    if *v != 0.0 {
+                        let e = self.sp_ptr[i] as usize;
+                        self.sp_col[e] = j as u32;
+                        self.sp_val[e] = *v;
+                        self.sp_ptr[i] += 1;
+                    }
+                }
+            }
+            for i in (1..=m).rev() {
+                self.sp_ptr[i] = self.sp_ptr[i - 1];
+            }
+            self.sp_ptr[0] = 0;
+            self.at.clear();
+        } else if m > 0 {
+            self.at.resize(n * m, 0.0);
+            for j in 0..n {
+                let col = problem.a.column(j);
+                for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
+                    *dst = *v;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -788,18 +938,7 @@ impl QpSolver {
                 });
             }
         }
-        for j in 0..p.a.ncols() {
-            let col = p.a.column(j);
-            let col = col.as_slice();
-            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
-                let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                return Err(QpError::NotFiniteEntry {
-                    what: "constraint matrix",
-                    row: i,
-                    col: j,
-                });
-            }
-        }
+        // The entries of A are checked while they are stored (`store_rows`), in one pass.
         check_bounds("row bounds", ("l", "u"), p.l, p.u)?;
         check_bounds("simple bounds", ("zl", "zu"), p.zl, p.zu)?;
         Ok(())
@@ -862,18 +1001,13 @@ impl QpSolver {
         }
     }
 
-    /// Elastic (ℓ₁) phase: fills `solution.infeasibility` (or downgrades the status).
+    /// Builds and runs the elastic problem with slacks on `elastic.slack_row` (the other
+    /// rows with a finite side held hard).
     #[inline(always)]
-    fn diagnose(&mut self, p: &QpProblem<'_>) -> Result<(), QpError> {
+    fn run_elastic(&mut self, p: &QpProblem<'_>) -> Outcome {
         let (n, m) = (p.n(), p.m());
         let base_tol = self.tol(n, m);
         let e = &mut self.elastic;
-        e.slack_row.clear();
-        for i in 0..m {
-            if p.l[i] > f64::NEG_INFINITY || p.u[i] < f64::INFINITY {
-                e.slack_row.push(i as u32);
-            }
-        }
         let ms = e.slack_row.len();
         let ne = n + ms;
         for v in [&mut e.src, &mut e.idx] {
@@ -882,23 +1016,52 @@ impl QpSolver {
         for v in [&mut e.coef, &mut e.l, &mut e.u, &mut e.rnorm_inv] {
             v.clear();
         }
-        for (k, &i) in e.slack_row.iter().enumerate() {
-            let iu = i as usize;
-            let rn = 1.0 / (self.rnorm[iu] * self.rnorm[iu] + 1.0).sqrt();
-            if p.l[iu] > f64::NEG_INFINITY {
-                e.src.push(i);
-                e.idx.push((n + k) as u32);
+        e.initial.clear();
+        e.first_row.clear();
+        e.first_row.resize(m, u32::MAX);
+        for i in 0..m {
+            let (l, u) = (p.l[i], p.u[i]);
+            if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                continue;
+            }
+            let k = e.slack_of[i];
+            let iu = i as u32;
+            e.first_row[i] = e.src.len() as u32;
+            if k == u32::MAX {
+                // Held hard: the row itself, both sides (equalities first in, as in the
+                // main phase).
+                if l == u {
+                    e.initial.push(Act {
+                        idx: e.src.len() as u32,
+                        sign: 1.0,
+                        eq: true,
+                        b: l,
+                    });
+                }
+                e.src.push(iu);
+                e.idx.push(0);
+                e.coef.push(0.0);
+                e.l.push(l);
+                e.u.push(u);
+                e.rnorm_inv.push(self.rnorm_inv[i]);
+                continue;
+            }
+            let rn = 1.0 / (self.rnorm[i] * self.rnorm[i] + 1.0).sqrt();
+            let sv = n as u32 + k;
+            if l > f64::NEG_INFINITY {
+                e.src.push(iu);
+                e.idx.push(sv);
                 e.coef.push(1.0);
-                e.l.push(p.l[iu]);
+                e.l.push(l);
                 e.u.push(f64::INFINITY);
                 e.rnorm_inv.push(rn);
             }
-            if p.u[iu] < f64::INFINITY {
-                e.src.push(i);
-                e.idx.push((n + k) as u32);
+            if u < f64::INFINITY {
+                e.src.push(iu);
+                e.idx.push(sv);
                 e.coef.push(-1.0);
                 e.l.push(f64::NEG_INFINITY);
-                e.u.push(p.u[iu]);
+                e.u.push(u);
                 e.rnorm_inv.push(rn);
             }
         }
@@ -912,7 +1075,6 @@ impl QpSolver {
         e.g.clear();
         e.g.resize(n, 0.0);
         e.g.resize(ne, 1.0);
-        e.initial.clear();
         for j in 0..n {
             if p.zl[j] == p.zu[j] {
                 e.initial.push(Act {
@@ -924,12 +1086,55 @@ impl QpSolver {
             }
         }
         for k in 0..ms {
+            if e.warm && e.relaxed[e.slack_row[k] as usize] {
+                continue; // relaxed in the warm start: its slack is expected positive
+            }
             e.initial.push(Act {
                 idx: (me + n + k) as u32,
                 sign: 1.0,
                 eq: false,
                 b: 0.0,
             });
+        }
+        if e.warm {
+            // The previous diagnosis's elastic working set.
+            let w = &self.diag_warm.active_set;
+            for (j, side) in w.bounds.iter().enumerate() {
+                let (sign, b) = match side {
+                    ActiveBound::Lower if p.zl[j] > f64::NEG_INFINITY => (1.0, p.zl[j]),
+                    ActiveBound::Upper if p.zu[j] < f64::INFINITY => (-1.0, -p.zu[j]),
+                    _ => continue,
+                };
+                e.initial.push(Act {
+                    idx: (me + j) as u32,
+                    sign,
+                    eq: false,
+                    b,
+                });
+            }
+            for (i, side) in w.rows.iter().enumerate() {
+                let r = e.first_row[i];
+                if r == u32::MAX {
+                    continue;
+                }
+                let (l, u) = (p.l[i], p.u[i]);
+                let lower = match side {
+                    ActiveBound::Lower | ActiveBound::Equality if l > f64::NEG_INFINITY => true,
+                    ActiveBound::Upper if u < f64::INFINITY => false,
+                    _ => continue,
+                };
+                let (r, sign, b) = match (e.slack_of[i] == u32::MAX, lower) {
+                    (_, true) => (r, 1.0, l),
+                    (true, false) => (r, -1.0, -u),
+                    (false, false) => (r + u32::from(l > f64::NEG_INFINITY), -1.0, -u),
+                };
+                e.initial.push(Act {
+                    idx: r,
+                    sign,
+                    eq: false,
+                    b,
+                });
+            }
         }
         // J of the elastic Hessian blockdiag(ρ H / h, ρ I): blockdiag(√(h/ρ) J, I/√ρ), where
         // J (any factor with J Jᵀ = H⁻¹) is the main phase's current one.
@@ -968,6 +1173,11 @@ impl QpSolver {
                 at: &self.at,
                 src: Some(&e.src),
                 extra: Some((&e.idx, &e.coef)),
+                sparse: self.sparse.then(|| SparseRows {
+                    ptr: &self.sp_ptr,
+                    col: &self.sp_col,
+                    val: &self.sp_val,
+                }),
                 rnorm_inv: &e.rnorm_inv,
                 l: &e.l,
                 u: &e.u,
@@ -976,17 +1186,115 @@ impl QpSolver {
             zu: &e.zu,
             g: &e.g,
         };
-        let _ = e.engine.run(&data, &e.initial, &tol);
+        e.engine.run(&data, &e.initial, &tol)
+    }
+
+    /// Elastic (ℓ₁) phase: fills `solution.infeasibility` (or downgrades the status).
+    ///
+    /// With [`QpSettings::lazy_elastic`], slacks are given first only to the rows of the
+    /// infeasibility certificate of the failed solve (the rows that prove it infeasible),
+    /// the others held hard; if that elastic problem is itself infeasible, the rows of its
+    /// own certificate get slacks too, and so on (a few rounds, then every row). Each round
+    /// is a QP of size n + |slacks| instead of n + (all rows).
+    #[inline(always)]
+    fn diagnose(&mut self, p: &QpProblem<'_>) -> Result<(), QpError> {
+        let (n, m) = (p.n(), p.m());
+        let finite = |i: usize| p.l[i] > f64::NEG_INFINITY || p.u[i] < f64::INFINITY;
+        let all = (0..m).filter(|&i| finite(i)).count();
+        let e = &mut self.elastic;
+        e.slack_of.clear();
+        e.slack_of.resize(m, u32::MAX);
+        e.slack_row.clear();
+        e.cert.clear();
+        e.relaxed.clear();
+        e.relaxed.resize(m, false);
+        let warm = self.diag_warm_set
+            && self.diag_warm.active_set.rows.len() == m
+            && self.diag_warm.active_set.bounds.len() == n;
+        e.warm = warm;
+        if warm {
+            // The previously relaxed rows get slacks from the start.
+            for &i in self.diag_warm.lower.iter().chain(&self.diag_warm.upper) {
+                if i < m {
+                    e.relaxed[i] = true;
+                    e.cert.push(i as u32);
+                }
+            }
+        }
+        if self.settings.lazy_elastic {
+            self.engine.certificate_rows(&mut e.cert);
+        }
+        let mut full = !self.settings.lazy_elastic;
+        // The last round (full, cold) is the retry of a failed warm-started full round.
+        for round in 0..MAX_ELASTIC_ROUNDS + 2 {
+            let e = &mut self.elastic;
+            if round >= MAX_ELASTIC_ROUNDS {
+                full = true;
+            }
+            if full {
+                for i in 0..m {
+                    if finite(i) && e.slack_of[i] == u32::MAX {
+                        e.slack_of[i] = e.slack_row.len() as u32;
+                        e.slack_row.push(i as u32);
+                    }
+                }
+            } else {
+                let mut grew = false;
+                for &i in &e.cert {
+                    let iu = i as usize;
+                    if finite(iu) && e.slack_of[iu] == u32::MAX {
+                        e.slack_of[iu] = e.slack_row.len() as u32;
+                        e.slack_row.push(i);
+                        grew = true;
+                    }
+                }
+                if !grew || e.slack_row.len() == all {
+                    full = true;
+                    continue;
+                }
+            }
+            let outcome = self.run_elastic(p);
+            self.solution.iterations += self.elastic.engine.iterations;
+            match outcome {
+                Outcome::Optimal => break,
+                Outcome::Infeasible if !full => {
+                    // Map the elastic certificate back to the problem's rows.
+                    let e = &mut self.elastic;
+                    let mut cert = std::mem::take(&mut e.cert);
+                    cert.clear();
+                    e.engine.certificate_rows(&mut cert);
+                    for c in cert.iter_mut() {
+                        *c = e.src[*c as usize];
+                    }
+                    e.cert = cert;
+                }
+                _ if self.elastic.warm => {
+                    // A warm start that leads nowhere: retry cold, with every row.
+                    self.elastic.warm = false;
+                    full = true;
+                }
+                _ if !full => full = true,
+                _ => {
+                    // Even the fully elastic problem failed: keep its last point.
+                    break;
+                }
+            }
+        }
+        let e = &mut self.elastic;
         let ze = &e.engine.z[..n];
-        self.solution.iterations += e.engine.iterations;
 
         let mut inf = self.spare_infeasibility.take().unwrap_or_default();
+        let rows = SparseRows {
+            ptr: &self.sp_ptr,
+            col: &self.sp_col,
+            val: &self.sp_val,
+        };
         let classify = |threshold: f64, inf: &mut Infeasibility| {
             inf.lower.clear();
             inf.upper.clear();
             inf.feasible.clear();
             for i in 0..m {
-                let v = linalg::dot(&self.at[i * n..(i + 1) * n], ze);
+                let v = stored_row_value(self.sparse, rows, &self.at, i, ze);
                 let t = threshold * self.rnorm[i].max(1.0);
                 if p.l[i] - v > t {
                     inf.lower.push(i);
@@ -1002,6 +1310,27 @@ impl QpSolver {
             || classify(10.0 * self.settings.primal_tolerance, &mut inf);
         inf.z.clear();
         inf.z.extend_from_slice(ze);
+        {
+            let me = e.src.len();
+            let set = &mut inf.active_set;
+            set.rows.clear();
+            set.rows.resize(m, ActiveBound::Inactive);
+            set.bounds.clear();
+            set.bounds.resize(n, ActiveBound::Inactive);
+            for a in &e.engine.act {
+                let idx = a.idx as usize;
+                let side = if a.sign > 0.0 {
+                    ActiveBound::Lower
+                } else {
+                    ActiveBound::Upper
+                };
+                if idx < me {
+                    set.rows[e.src[idx] as usize] = side;
+                } else if idx < me + n {
+                    set.bounds[idx - me] = side;
+                }
+            }
+        }
         self.solution.z.clear();
         self.solution.z.extend_from_slice(ze);
         if found {
@@ -1011,6 +1340,18 @@ impl QpSolver {
             self.solution.status = QpStatus::NumericalFailure;
         }
         Ok(())
+    }
+}
+
+/// `aᵢᵀ z` for row `i` of A as stored by [`QpSolver::store_rows`].
+#[inline(always)]
+fn stored_row_value(sparse: bool, rows: SparseRows<'_>, at: &[f64], i: usize, z: &[f64]) -> f64 {
+    if sparse {
+        let (c, v) = rows.row(i);
+        c.iter().zip(v).map(|(c, v)| v * z[*c as usize]).sum()
+    } else {
+        let n = z.len();
+        linalg::dot(&at[i * n..(i + 1) * n], z)
     }
 }
 

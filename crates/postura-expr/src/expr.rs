@@ -330,7 +330,7 @@ fn classify(m: &ManifoldRef) -> VarKind {
         VarKind::Euclidean
     } else if name == "SO(3)" && r == 9 && t == 3 {
         VarKind::Rotation
-    } else if name == "S^2" && r == 3 && t == 3 && k == 1 {
+    } else if name == "S^2" && r == 3 && t == 2 && k == 0 {
         VarKind::Sphere
     } else if name == make::pose().name() && r == 12 && t == 6 {
         VarKind::Pose

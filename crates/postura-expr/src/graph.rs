@@ -85,7 +85,7 @@ pub(crate) enum VarKind {
     Euclidean,
     /// SO(3): a Rotation, w = R z.
     Rotation,
-    /// S^2: a unit Coordinate, delta = (I − xxᵀ) z.
+    /// S^2: a unit Coordinate, delta = B(x) z (B the tangent basis, 2 columns).
     Sphere,
     /// R^3 × SO(3): a Transformation, (dt, w) = (z_t, R z_ω).
     Pose,

@@ -221,6 +221,12 @@ fn put(o: &Opd, r0: usize, c: usize) -> usize {
 
 #[derive(Debug)]
 enum Ins {
+    /// The Jacobian of a unit vector variable's leaf in its tangent coordinates: the
+    /// basis B(u) of T_u S^2 (3 delta rows × 2 columns from `c`), per iterate.
+    SphereLeaf {
+        o: Opd,
+        c: usize,
+    },
     /// o = sa a + sb b (b optional): Add, Sub, Neg, ScaleConst, copies; `nv` values,
     /// `nj` Jacobian rows.
     Lin {
@@ -378,16 +384,6 @@ struct Load {
     n: usize,
 }
 
-/// Conversion of a unit vector variable's delta columns (dx) to its tangent columns at
-/// the output: J_z = J_dx (I − uuᵀ).
-#[derive(Clone, Copy)]
-struct Conv {
-    /// First of its 3 columns.
-    col: usize,
-    /// Value offset of the variable in the workspace.
-    x: usize,
-}
-
 /// A compiled expression: instructions, workspace, output location and column layout.
 pub(crate) struct Tape {
     loads: Vec<Load>,
@@ -404,7 +400,6 @@ pub(crate) struct Tape {
     out: Opd,
     rows: usize,
     ncols: usize,
-    convs: Vec<Conv>,
     /// Graph variable indices (sorted) and their first column.
     pub(crate) vars: Vec<usize>,
     pub(crate) var_cols: Vec<usize>,
@@ -443,7 +438,6 @@ impl Tape {
             out: Opd::default(),
             rows: onode.drows,
             ncols,
-            convs: Vec::new(),
             vars: vars.clone(),
             var_cols: var_cols.clone(),
         };
@@ -494,16 +488,6 @@ impl Tape {
         }
         t.out = t.operand(g, out, &mut info);
         t.need(g, out.0, &mut info);
-        for (k, &v) in vars.iter().enumerate() {
-            let vd = &g.vars[v];
-            if vd.kind != VarKind::Sphere {
-                continue;
-            }
-            t.convs.push(Conv {
-                col: var_cols[k],
-                x: info[vd.node.0].opd.v,
-            });
-        }
         t.mark_direct();
         t.validate();
         t
@@ -574,6 +558,7 @@ impl Tape {
                 let vd = &g.vars[*v];
                 let c = col_of(*v);
                 let w = vd.tangent;
+                let mut sphere = None;
                 if n.drows > 0 {
                     o.h = if vd.kind == VarKind::Pose {
                         [
@@ -591,8 +576,10 @@ impl Tape {
                         VarKind::Rotation if w == 3 => (Hull::EMPTY, o.h[1], o.v),
                         _ => (Hull::EMPTY, Hull::EMPTY, 0),
                     };
-                    if hw.is_empty() {
-                        // Delta = tangent (R^n) or converted at the output (unit vectors).
+                    if vd.kind == VarKind::Sphere {
+                        sphere = Some(Ins::SphereLeaf { o, c });
+                    } else if hw.is_empty() {
+                        // Delta = tangent (R^n).
                         for r in 0..n.drows {
                             self.jac[o.j + (c + r) * o.ld + r] = 1.0;
                         }
@@ -613,7 +600,7 @@ impl Tape {
                     dst: o.v,
                     n: nv,
                 });
-                None
+                sphere
             }
             Op::TfTranslation | Op::TfRotation | Op::Slice(_) => {
                 let a = ch[0];
@@ -1207,9 +1194,7 @@ impl Tape {
     /// parts of the output stack) to be written straight into the function's Jacobian.
     fn mark_direct(&mut self) {
         let (o, rows) = (self.out, self.rows);
-        // Unit vector variables convert all rows at the output: no direct rows then.
-        let allowed = self.convs.is_empty();
-        for ins in self.ins.iter_mut().filter(|_| allowed) {
+        for ins in self.ins.iter_mut() {
             if let Ins::DotGroup { items, .. } = ins {
                 for it in items.iter_mut() {
                     if it.ld == o.ld && it.j >= o.j && it.j < o.j + rows {
@@ -1267,7 +1252,7 @@ impl Tape {
     /// written directly (zeroing the direct rows outside their hull) when `direct`.
     fn copy_jacobian(&self, mut dst: DMatrixViewMut<'_, f64>, direct: bool) {
         let rows = self.rows;
-        let (o, x) = (&self.out, &self.vals[..]);
+        let o = &self.out;
         // Column c of the output block (rows are contiguous in the workspace).
         let src = |c: usize| &self.jac[o.j + c * o.ld..o.j + c * o.ld + rows];
         let (rs, cs) = dst.strides();
@@ -1292,22 +1277,6 @@ impl Tape {
                 let s = src(c);
                 for r in 0..rows {
                     put(r, c, ld(s, r));
-                }
-            }
-        }
-        // Unit vectors: J_z = J_dx (I − uuᵀ) (no direct rows then).
-        for cv in &self.convs {
-            let u = l3(x, cv.x);
-            let m = Matrix3::identity() - u * u.transpose();
-            let (s0, s1, s2) = (src(cv.col), src(cv.col + 1), src(cv.col + 2));
-            for k in 0..3 {
-                let (m0, m1, m2) = (m[(0, k)], m[(1, k)], m[(2, k)]);
-                for r in 0..rows {
-                    put(
-                        r,
-                        cv.col + k,
-                        m0 * ld(s0, r) + m1 * ld(s1, r) + m2 * ld(s2, r),
-                    );
                 }
             }
         }
@@ -1350,6 +1319,10 @@ impl Tape {
                 Ins::Norm { a, o, n, .. } => {
                     ok(a, *n, *n);
                     ok(o, 1, 1);
+                }
+                Ins::SphereLeaf { o, c } => {
+                    ok(o, 3, 3);
+                    assert!(*c + 2 <= nc, "postura-expr: tape column out of bounds");
                 }
                 Ins::Cross { a, b, o } => {
                     ok(a, 3, 3);
@@ -1448,9 +1421,6 @@ impl Tape {
             }
         }
         ok(&self.out, self.out_len(), self.rows);
-        for cv in &self.convs {
-            assert!(cv.x + 3 <= nx && cv.col + 3 <= nc);
-        }
     }
 }
 
@@ -1770,6 +1740,17 @@ fn exec(
                         .sum::<f64>()
                 };
                 terms1!(j, o, o.h[0], (a.all(), |c| da(j, c)));
+            }
+        }
+        Ins::SphereLeaf { o, c } => {
+            if jac {
+                let u = [ld(x, o.v), ld(x, o.v + 1), ld(x, o.v + 2)];
+                let b = postura_manifold::s2_tangent_basis(&u);
+                for (k, col) in b.iter().enumerate() {
+                    for (r, v) in col.iter().enumerate() {
+                        j[o.j + (*c + k) * o.ld + r] = *v;
+                    }
+                }
             }
         }
         Ins::Cross { a, b, o } => {

@@ -25,12 +25,14 @@ mod error;
 mod product;
 mod real;
 mod s2;
+mod s2_embedded;
 mod so3;
 
 pub use error::ManifoldError;
 pub use product::CartesianProduct;
 pub use real::RealSpace;
-pub use s2::S2;
+pub use s2::{s2_tangent_basis, S2};
+pub use s2_embedded::S2Embedded;
 pub use so3::{exp_so3 as so3_exp_matrix, log_so3 as so3_log_matrix, SO3};
 
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
@@ -253,9 +255,13 @@ pub mod make {
     pub fn so3() -> ManifoldRef {
         Arc::new(SO3)
     }
-    /// The unit sphere S^2 in R^3.
+    /// The unit sphere S^2 in R^3, with 2-D tangent coordinates.
     pub fn s2() -> ManifoldRef {
         Arc::new(S2)
+    }
+    /// The unit sphere S^2 with tangent vectors stored in R^3 and one tangent constraint.
+    pub fn s2_embedded() -> ManifoldRef {
+        Arc::new(S2Embedded)
     }
     /// R^3 × SO(3), the free-flyer / rigid-body pose manifold.
     pub fn pose() -> ManifoldRef {

@@ -12,10 +12,12 @@ fn manifolds() -> Vec<ManifoldRef> {
         real(4),
         so3(),
         s2(),
+        s2_embedded(),
         pose(),
         product(vec![real(2), so3(), s2()]),
         product(vec![pose(), product(vec![real(1), s2()]), so3()]),
         power(product(vec![real(1), s2()]), 3),
+        product(vec![s2_embedded(), real(2), s2()]),
     ]
 }
 
@@ -175,6 +177,33 @@ proptest! {
     }
 
     #[test]
+    fn blockwise_matrix_transport_matches_whole_vector_transport(seed in any::<u64>()) {
+        // A nested, heterogeneous product: identity and non-identity transports side by side.
+        use make::*;
+        let p = CartesianProduct::new(vec![
+            real(2),
+            s2(),
+            pose(),
+            product(vec![s2(), real(1), so3()]),
+            s2_embedded(),
+            s2(),
+        ]);
+        let (x, z) = sample(&p, seed, 1.0);
+        let n = p.tangent_size();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        use rand::Rng;
+        let h = DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0));
+        let mut whole = h.clone();
+        let mut scratch = vec![0.0; n];
+        transport_matrix(&p, &x, &z, &mut whole, &mut scratch);
+        let mut blocks = h.clone();
+        let mut scratch = Vec::new();
+        p.transport_matrix_blockwise(&x, &z, &mut blocks, &mut scratch);
+        prop_assert!((&whole - &blocks).abs().max() < 1e-12);
+        prop_assert!((&blocks - &h).abs().max() > 1e-6, "the transport moved nothing");
+    }
+
+    #[test]
     fn log_inverts_retraction_in_validity_box(seed in any::<u64>()) {
         for m in manifolds() {
             let (x, z) = sample(&*m, seed, 0.999);
@@ -219,7 +248,12 @@ proptest! {
 
 #[test]
 fn product_views_address_the_right_slices() {
-    let p = CartesianProduct::new(vec![make::real(2), make::so3(), make::s2(), make::real(1)]);
+    let p = CartesianProduct::new(vec![
+        make::real(2),
+        make::so3(),
+        make::s2_embedded(),
+        make::real(1),
+    ]);
     assert_eq!(p.repr_size(), 2 + 9 + 3 + 1);
     assert_eq!(p.tangent_size(), 2 + 3 + 3 + 1);
     assert_eq!(p.dim(), 2 + 3 + 2 + 1);
@@ -242,7 +276,14 @@ fn product_views_address_the_right_slices() {
     assert_ne!(p.sub_point(&y, 1), p.sub_point(&x, 1));
     assert_eq!(p.sub_point(&y, 2), p.sub_point(&x, 2));
     assert_eq!(p.sub_point(&y, 3), p.sub_point(&x, 3));
-    assert_eq!(p.name(), "R^2 x SO(3) x S^2 x R^1");
+    assert_eq!(p.name(), "R^2 x SO(3) x S^2[R^3] x R^1");
+    let q = CartesianProduct::new(vec![make::real(2), make::s2(), make::so3()]);
+    assert_eq!(
+        (q.repr_size(), q.tangent_size(), q.dim()),
+        (2 + 3 + 9, 2 + 2 + 3, 7)
+    );
+    assert_eq!(q.tangent_constraint_count(), 0);
+    assert_eq!(q.tangent_range(1), 2..4);
 }
 
 #[test]

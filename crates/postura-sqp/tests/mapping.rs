@@ -46,7 +46,7 @@ fn problem_jacobian_matches_finite_differences_on_a_product() {
         m.random_point(&mut rng, &mut x);
         x
     };
-    let (mr, mn, mx) = (make::so3(), make::s2(), make::real(2));
+    let (mr, mn, mx) = (make::so3(), make::s2_embedded(), make::real(2));
     let r = b.add_variable("R", mr.clone(), &pt(&mr)).unwrap();
     let x = b.add_variable("x", mx.clone(), &pt(&mx)).unwrap();
     let n = b.add_variable("n", mn.clone(), &pt(&mn)).unwrap();

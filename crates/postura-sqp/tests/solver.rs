@@ -369,9 +369,16 @@ fn rosenbrock_in_r2() {
 fn nearest_point_on_the_sphere() {
     let p: [f64; 3] = [0.3, -2.0, 1.5];
     let norm = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
-    for s in all_settings() {
+    // Both tangent representations of the sphere: intrinsic 2-D coordinates, and R^3
+    // vectors with a tangent constraint (added to every QP by the solver).
+    for (s, sphere) in all_settings()
+        .into_iter()
+        .flat_map(|s| [(s.clone(), make::s2()), (s, make::s2_embedded())])
+    {
         let mut b = ProblemBuilder::new();
-        let x = b.add_variable("x", make::s2(), &[1.0, 0.0, 0.0]).unwrap();
+        let x = b
+            .add_variable("x", sphere.clone(), &[1.0, 0.0, 0.0])
+            .unwrap();
         let mut f = DualFn::new("dist2", 1, move |x| {
             vec![
                 (x[0].clone() - p[0]).powi(2)
@@ -379,18 +386,14 @@ fn nearest_point_on_the_sphere() {
                     + (x[2].clone() - p[2]).powi(2),
             ]
         });
-        check_fd(&mut f, &[make::s2()], &[&[0.6, 0.0, 0.8]]);
+        check_fd(&mut f, std::slice::from_ref(&sphere), &[&[0.6, 0.0, 0.8]]);
         b.add_cost(f, &[x]).unwrap();
         let mut pb = b.build().unwrap();
         let r = SqpSolver::new(s.clone()).solve(&mut pb);
-        assert_eq!(r.status, Status::Converged, "{}: {}", label(&s), r.message);
+        let what = format!("{} on {}", label(&s), sphere.name());
+        assert_eq!(r.status, Status::Converged, "{what}: {}", r.message);
         for i in 0..3 {
-            assert!(
-                (r.x[i] - p[i] / norm).abs() < 1e-6,
-                "{}: {:?}",
-                label(&s),
-                r.x
-            );
+            assert!((r.x[i] - p[i] / norm).abs() < 1e-6, "{what}: {:?}", r.x);
         }
     }
 }

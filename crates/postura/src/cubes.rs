@@ -507,7 +507,8 @@ impl Function for CubeAboveFixedPlane {
 /// Constraint (31) for a cube (t on R^3, R on SO(3)) above a separating plane (d on R,
 /// n on S^2), with `sign` = +1, or above its opposite {−d, −n} with `sign` = −1:
 /// 8 outputs sign·((t + R v)·n − d), to be ≥ 0. Arguments (t, R, d, n). Tangent Jacobian:
-/// ∂/∂t = sign·n, ∂/∂ω = sign·v × Rᵀn, ∂/∂d = −sign, ∂/∂z_n = sign·(I − nnᵀ)(t + Rv).
+/// ∂/∂t = sign·n, ∂/∂ω = sign·v × Rᵀn, ∂/∂d = −sign, ∂/∂z_n = sign·B(n)ᵀ(t + Rv) (B the
+/// tangent basis of S^2, [`postura_manifold::s2_tangent_basis`]).
 #[derive(Clone, Debug)]
 pub struct CubeAboveVariablePlane {
     name: String,
@@ -550,17 +551,20 @@ impl Function for CubeAboveVariablePlane {
             value[k] = s * (tn + dot(&m, v) - d);
         }
         if let Some(mut j) = jacobian {
+            let basis = postura_manifold::s2_tangent_basis(n);
             for (k, v) in self.vertices.iter().enumerate() {
                 let w = cross(v, &m);
                 let rv = r_times(r, v);
                 let p = [t[0] + rv[0], t[1] + rv[1], t[2] + rv[2]];
-                let pn = dot(&p, n);
                 for a in 0..3 {
                     j[(k, a)] = s * n[a];
                     j[(k, 3 + a)] = s * w[a];
-                    j[(k, 7 + a)] = s * (p[a] - pn * n[a]);
                 }
                 j[(k, 6)] = -s;
+                // ∂/∂z_n = sign · B(n)ᵀ p (intrinsic tangent coordinates of S^2).
+                for (c, bc) in basis.iter().enumerate() {
+                    j[(k, 7 + c)] = s * dot(bc, &p);
+                }
             }
         }
     }

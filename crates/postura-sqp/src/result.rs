@@ -98,6 +98,26 @@ pub struct IterationRecord {
     pub accepted: bool,
 }
 
+impl std::fmt::Display for IterationRecord {
+    /// One line: iteration, phase, cost (φ in restoration), violation, radius, step norm,
+    /// stationarity, QP status and whether the trial point was accepted.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:4} {:<11} f={:.6e} v={:.3e} rho={:.2e} |z|={:.2e} stat={:.2e} qp={:?} acc={}",
+            self.iteration,
+            format!("{:?}", self.phase),
+            self.cost,
+            self.violation,
+            self.rho,
+            self.step_norm,
+            self.stationarity,
+            self.qp_status,
+            self.accepted
+        )
+    }
+}
+
 /// Counters and timers per part of the solver.
 #[derive(Clone, Debug, Default)]
 pub struct SolveStats {

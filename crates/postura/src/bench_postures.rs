@@ -591,6 +591,8 @@ pub struct BenchOptions {
     pub max_iterations: Option<usize>,
     /// Candidates tried per requested problem before giving up (≥ 1).
     pub max_candidates_factor: usize,
+    /// Index of a kept problem whose solves print their per-iteration log on stderr.
+    pub trace: Option<usize>,
 }
 
 impl Default for BenchOptions {
@@ -603,6 +605,7 @@ impl Default for BenchOptions {
             cost: CostChoice::Posture,
             max_iterations: None,
             max_candidates_factor: 20,
+            trace: None,
         }
     }
 }
@@ -1009,7 +1012,10 @@ pub fn run_problem(
     let mut out = Vec::with_capacity(fractions.len() * hessians.len());
     let mut x = x_default;
     for h in hessians {
-        let mut solver = SqpSolver::new(h.settings(opts.max_iterations));
+        let trace = opts.trace == Some(index);
+        let mut settings = h.settings(opts.max_iterations);
+        settings.record_log = trace;
+        let mut solver = SqpSolver::new(settings);
         for &f in fractions {
             let q = start_configuration(&robot.model, &p.q_star, &p.q0, f);
             x[..n].copy_from_slice(&q);
@@ -1021,6 +1027,17 @@ pub fn run_problem(
                     source,
                 })?;
             let (sol, r) = problem.solve_with(&mut solver);
+            if trace {
+                eprintln!(
+                    "trace: {} contacts, problem {index}, Hessian {}, fraction {f}",
+                    p.contacts,
+                    h.label()
+                );
+                for rec in &r.log {
+                    eprintln!("{rec}");
+                }
+                eprintln!("trace: {}: {}", r.status, r.message);
+            }
             out.push(SolveRecord {
                 contacts: p.contacts,
                 problem: index,

@@ -291,3 +291,60 @@ fn talos_and_g1_effectors_and_sampling() {
         assert!(!pairs.is_empty());
     }
 }
+
+#[test]
+fn trace_prints_the_iteration_log_of_one_problem_only() {
+    // The CLI on the built-in humanoid: --trace 1 logs the solves of problem 1 (2 fractions),
+    // and the JSON summary on stdout is the same as without it.
+    let bin = env!("CARGO_BIN_EXE_postura");
+    let run = |trace: bool| {
+        let mut c = std::process::Command::new(bin);
+        c.args([
+            "bench",
+            "postures",
+            "--robot",
+            "builtin:humanoid",
+            "--contacts",
+            "2",
+            "--problems",
+            "2",
+            "--fractions",
+            "1.0,0.4",
+            "--seed",
+            "3",
+            "--threads",
+            "1",
+            "--json",
+        ]);
+        if trace {
+            c.args(["--trace", "1"]);
+        }
+        c.output().expect("run postura")
+    };
+    let (plain, traced) = (run(false), run(true));
+    assert!(plain.status.success() && traced.status.success());
+    let err = String::from_utf8_lossy(&traced.stderr);
+    let headers: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("trace: 2 contacts"))
+        .collect();
+    assert_eq!(headers.len(), 2, "{err}");
+    assert!(headers.iter().all(|h| h.contains("problem 1")), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.contains(" Main ") && l.contains("rho=")),
+        "{err}"
+    );
+    assert!(!String::from_utf8_lossy(&plain.stderr).contains("trace:"));
+    // Same problems and statuses (times differ).
+    let strip = |o: &std::process::Output| -> Vec<(u64, String)> {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (v["successes"].as_u64().unwrap(), v["statuses"].to_string())
+            })
+            .collect()
+    };
+    assert_eq!(strip(&plain), strip(&traced));
+}

@@ -76,6 +76,10 @@ pub struct BenchPosturesArgs {
     /// Write every solve (JSON lines) here.
     #[arg(long)]
     pub records: Option<PathBuf>,
+    /// Print the solver's per-iteration log (and final message) of the kept problem with this
+    /// index, for every Hessian option and fraction, on stderr: to study a failure (Table I).
+    #[arg(long)]
+    pub trace: Option<usize>,
     /// Draw Fig. 9 (success rate and time against the initial distance) as a PNG.
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -206,6 +210,7 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
             .then_some(args.self_collision_activation),
         cost: args.cost,
         max_iterations: args.max_iterations,
+        trace: args.trace,
         ..BenchOptions::default()
     };
     let info = RunInfo {

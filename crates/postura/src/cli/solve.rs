@@ -101,17 +101,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     let (sol, raw) = last.expect("at least one solve");
     if args.verbose {
         for r in &raw.log {
-            eprintln!(
-                "{:4} {:?} f={:.6e} v={:.3e} rho={:.2e} |z|={:.2e} stat={:.2e} acc={}",
-                r.iteration,
-                r.phase,
-                r.cost,
-                r.violation,
-                r.rho,
-                r.step_norm,
-                r.stationarity,
-                r.accepted
-            );
+            eprintln!("{r}");
         }
         eprintln!("stats: {:?}", raw.stats);
         if let Ok(p) = spec.clone().build() {

@@ -77,7 +77,8 @@ pub struct SqpSettings {
     pub rho_initial: f64,
     /// Minimum radius ρ_min, default 1e-8.
     pub rho_min: f64,
-    /// Maximum radius ρ_max, default 4.
+    /// Maximum radius ρ_max, default 2 (the posture generator uses 4, measured there:
+    /// `postura::posture::posture_solver_settings`).
     pub rho_max: f64,
     /// Filter margin γ (Sec. III-B), default 1e-5.
     pub filter_margin: f64,
@@ -115,7 +116,7 @@ impl Default for SqpSettings {
             dual_tolerance: 1e-6,
             rho_initial: 1.0,
             rho_min: 1e-8,
-            rho_max: 4.0,
+            rho_max: 2.0,
             filter_margin: 1e-5,
             sufficient_decrease: 1e-4,
             hessian_update: HessianUpdate::default(),

@@ -711,7 +711,7 @@ impl HessianOption {
             restoration_hessian_update: self.update,
             restoration_hessian_mode: self.restoration_mode,
             record_log: false,
-            ..SqpSettings::default()
+            ..crate::posture::posture_solver_settings()
         };
         if let Some(m) = max_iterations {
             s.max_iterations = m;

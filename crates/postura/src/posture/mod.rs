@@ -24,3 +24,17 @@ pub use problem::{
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
+
+/// The SQP settings the posture generator starts from (scenarios and `bench postures`): the
+/// solver's defaults with a maximum trust-region radius of 4 typical steps instead of 2.
+/// From far starting postures the restoration and the first main iterations are limited
+/// by the radius; measured on the posture benchmark (4 contacts, n = 1.0, 100 problems):
+/// Talos BFGS 96% → 98% success and 39 → 33 ms, G1 self-scaled BFGS 92/95/93% → 96/96/94%
+/// (seeds 1/2/3). Cube stacking loses instances with it (self-scaled BFGS 100% → 97% at
+/// n = 7), so it is not the solver-wide default.
+pub fn posture_solver_settings() -> postura_sqp::SqpSettings {
+    postura_sqp::SqpSettings {
+        rho_max: 4.0,
+        ..postura_sqp::SqpSettings::default()
+    }
+}

@@ -1162,7 +1162,7 @@ pub fn parse_scenario(
 }
 
 fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, ScenarioError> {
-    let mut out = SqpSettings::default();
+    let mut out = super::posture_solver_settings();
     if let Some(v) = s.max_iterations {
         out.max_iterations = v;
     }

@@ -74,6 +74,18 @@ pub(crate) fn rotate_between(a: &Vector3<f64>, b: &Vector3<f64>, v: &mut [f64]) 
     v[..3].copy_from_slice(r.as_slice());
 }
 
+/// ‖x‖ = 1 within `tol`, or the error naming `manifold`.
+pub(crate) fn check_unit(manifold: &str, x: &[f64], tol: f64) -> Result<(), ManifoldError> {
+    let n = v3(x).norm();
+    if (n - 1.0).abs() > tol {
+        return Err(ManifoldError::NotOnManifold {
+            manifold: manifold.to_string(),
+            reason: format!("‖x‖ = {n:.12} (tolerance {tol:.1e})"),
+        });
+    }
+    Ok(())
+}
+
 impl S2 {
     /// Transport of tangent coordinates `v` at `from` to tangent coordinates at `to`.
     fn transport_between(from: &[f64], to: &[f64], v: &mut [f64]) {
@@ -182,14 +194,7 @@ impl Manifold for S2 {
         }
     }
     fn check_point(&self, x: &[f64], tol: f64) -> Result<(), ManifoldError> {
-        let n = v3(x).norm();
-        if (n - 1.0).abs() > tol {
-            return Err(ManifoldError::NotOnManifold {
-                manifold: self.name(),
-                reason: format!("‖x‖ = {n:.12} (tolerance {tol:.1e})"),
-            });
-        }
-        Ok(())
+        check_unit(&self.name(), x, tol)
     }
 }
 

@@ -3,8 +3,8 @@
 //! alternative to [`crate::S2`] (one more tangent coordinate and one linear constraint per
 //! sphere in every QP), kept to measure that choice and to exercise tangent constraints.
 
-use crate::s2::rotate_between;
-use crate::{gaussian, Manifold, ManifoldError};
+use crate::s2::{check_unit, rotate_between};
+use crate::{Manifold, ManifoldError, S2};
 use nalgebra::{DMatrixView, DMatrixViewMut, Vector3};
 use rand::RngCore;
 
@@ -109,38 +109,17 @@ impl Manifold for S2Embedded {
         let z = yv / c - xv;
         out[..3].copy_from_slice(z.as_slice());
     }
+    // The point set is S2's: the same distance, projection, sampling and membership test.
     fn distance(&self, x: &[f64], y: &[f64]) -> f64 {
-        // Geodesic (great-circle) angle.
-        let (xv, yv) = (v3(x), v3(y));
-        xv.cross(&yv).norm().atan2(xv.dot(&yv))
+        S2.distance(x, y)
     }
     fn project(&self, e: &[f64], out: &mut [f64]) {
-        let v = v3(e);
-        let n = v.norm();
-        if n > 0.0 {
-            out[..3].copy_from_slice((v / n).as_slice());
-        } else {
-            self.identity(out);
-        }
+        S2.project(e, out)
     }
     fn random_point(&self, rng: &mut dyn RngCore, out: &mut [f64]) {
-        loop {
-            let v = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
-            let n = v.norm();
-            if n > 1e-9 {
-                out[..3].copy_from_slice((v / n).as_slice());
-                return;
-            }
-        }
+        S2.random_point(rng, out)
     }
     fn check_point(&self, x: &[f64], tol: f64) -> Result<(), ManifoldError> {
-        let n = v3(x).norm();
-        if (n - 1.0).abs() > tol {
-            return Err(ManifoldError::NotOnManifold {
-                manifold: self.name(),
-                reason: format!("‖x‖ = {n:.12} (tolerance {tol:.1e})"),
-            });
-        }
-        Ok(())
+        check_unit(&self.name(), x, tol)
     }
 }

@@ -70,6 +70,44 @@ impl SparseRows<'_> {
     }
 }
 
+/// The four contiguous rows `rows[k]` of `at` (row length `nd`).
+#[inline(always)]
+fn four_rows<'a>(at: &'a [f64], nd: usize, rows: &[usize; 4]) -> [&'a [f64]; 4] {
+    [
+        &at[rows[0] * nd..(rows[0] + 1) * nd],
+        &at[rows[1] * nd..(rows[1] + 1) * nd],
+        &at[rows[2] * nd..(rows[2] + 1) * nd],
+        &at[rows[3] * nd..(rows[3] + 1) * nd],
+    ]
+}
+
+/// Keeps row `i` (value `v`) as the pick when its normalized violation exceeds `best`.
+/// A function rather than a closure so that it is always inlined into the scan.
+#[inline(always)]
+fn visit_row(rows: &Rows<'_>, i: usize, v: f64, best: &mut f64, pick: &mut Option<Act>) {
+    let (l, u) = (rows.l[i], rows.u[i]);
+    let w = rows.rnorm_inv[i];
+    let vl = (l - v) * w;
+    let vu = (v - u) * w;
+    if vl > *best {
+        *best = vl;
+        *pick = Some(Act {
+            idx: i as u32,
+            sign: 1.0,
+            eq: l == u,
+            b: l,
+        });
+    } else if vu > *best {
+        *best = vu;
+        *pick = Some(Act {
+            idx: i as u32,
+            sign: -1.0,
+            eq: l == u,
+            b: -u,
+        });
+    }
+}
+
 /// `Σ val_e x[col_e]`.
 #[inline(always)]
 fn sparse_dot(col: &[u32], val: &[f64], x: &[f64]) -> f64 {
@@ -437,29 +475,6 @@ impl Engine {
         let plain = rows.src.is_none() && rows.extra.is_none() && rows.sparse.is_none();
         let mut pending = [0usize; 4];
         let mut np = 0;
-        let visit = |i: usize, v: f64, best: &mut f64, pick: &mut Option<Act>| {
-            let (l, u) = (rows.l[i], rows.u[i]);
-            let w = rows.rnorm_inv[i];
-            let vl = (l - v) * w;
-            let vu = (v - u) * w;
-            if vl > *best {
-                *best = vl;
-                *pick = Some(Act {
-                    idx: i as u32,
-                    sign: 1.0,
-                    eq: l == u,
-                    b: l,
-                });
-            } else if vu > *best {
-                *best = vu;
-                *pick = Some(Act {
-                    idx: i as u32,
-                    sign: -1.0,
-                    eq: l == u,
-                    b: -u,
-                });
-            }
-        };
         for i in 0..rows.m {
             if state[i] != 0 {
                 continue;
@@ -473,16 +488,15 @@ impl Engine {
                 np += 1;
                 if np == 4 {
                     let nd = rows.nd;
-                    let r = |k: usize| &rows.at[pending[k] * nd..(pending[k] + 1) * nd];
-                    let vals = dot4([r(0), r(1), r(2), r(3)], &z[..nd]);
+                    let vals = dot4(four_rows(rows.at, nd, &pending), &z[..nd]);
                     for (&i, &v) in pending.iter().zip(&vals) {
-                        visit(i, v, &mut best, &mut pick);
+                        visit_row(rows, i, v, &mut best, &mut pick);
                     }
                     np = 0;
                 }
                 continue;
             }
-            visit(i, rows.value(i, z), &mut best, &mut pick);
+            visit_row(rows, i, rows.value(i, z), &mut best, &mut pick);
         }
         if np > 0 {
             // Pad with the last row: every row's value comes from the same kernel.
@@ -490,10 +504,9 @@ impl Engine {
                 pending[k] = pending[np - 1];
             }
             let nd = rows.nd;
-            let r = |k: usize| &rows.at[pending[k] * nd..(pending[k] + 1) * nd];
-            let vals = dot4([r(0), r(1), r(2), r(3)], &z[..nd]);
+            let vals = dot4(four_rows(rows.at, nd, &pending), &z[..nd]);
             for (&i, &v) in pending[..np].iter().zip(&vals) {
-                visit(i, v, &mut best, &mut pick);
+                visit_row(rows, i, v, &mut best, &mut pick);
             }
         }
         for jb in 0..self.n {

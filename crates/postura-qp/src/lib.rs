@@ -776,54 +776,48 @@ impl QpSolver {
         self.rnorm.clear();
         self.rnorm.resize(m, 0.0);
         self.rnorm_inv.resize(m, 0.0);
-        self.sp_ptr.clear();
-        self.sp_ptr.resize(m + 1, 0);
+        // Pass 1: finiteness and the number of non-zeros, as plain folds over the columns
+        // (A's storage order), which vectorize.
         let mut nnz = 0usize;
-        if m > 0 {
-            // Pass 1: squared norms and non-zeros per row (counts in sp_ptr[i + 1]).
-            for j in 0..n {
-                let col = problem.a.column(j);
-                let col = col.as_slice();
-                let mut ok = true;
-                for (i, v) in col.iter().enumerate() {
-                    if *v != 0.0 {
-                        ok &= v.is_finite();
-                        self.rnorm[i] += v * v;
-                        self.sp_ptr[i + 1] += 1;
-                        nnz += 1;
-                    }
-                }
-                if !ok {
-                    let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                    return Err(QpError::NotFiniteEntry {
-                        what: "constraint matrix",
-                        row: i,
-                        col: j,
-                    });
-                }
+        for j in (0..n).filter(|_| m > 0) {
+            let col = problem.a.column(j);
+            let col = col.as_slice();
+            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
+                let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                return Err(QpError::NotFiniteEntry {
+                    what: "constraint matrix",
+                    row: i,
+                    col: j,
+                });
             }
-        }
-        for i in 0..m {
-            let nr = self.rnorm[i].sqrt();
-            self.rnorm[i] = nr;
-            self.rnorm_inv[i] = if nr > 0.0 { 1.0 / nr } else { 1.0 };
+            nnz += col.iter().filter(|v| **v != 0.0).count();
         }
         self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
         if self.sparse {
+            // Row counts, their prefix sums, then a scatter by columns in which sp_ptr[i]
+            // walks to the end of row i (and shifts back after).
+            self.sp_ptr.clear();
+            self.sp_ptr.resize(m + 1, 0);
+            for j in 0..n {
+                for (i, v) in problem.a.column(j).as_slice().iter().enumerate() {
+                    if *v != 0.0 {
+                        self.sp_ptr[i + 1] += 1;
+                    }
+                }
+            }
             for i in 0..m {
                 self.sp_ptr[i + 1] += self.sp_ptr[i];
             }
             self.sp_col.resize(nnz, 0);
             self.sp_val.resize(nnz, 0.0);
-            // Pass 2: scatter by columns; sp_ptr[i] walks to the end of row i, then shifts back.
             for j in 0..n {
-                let col = problem.a.column(j);
-                for (i, v) in col.as_slice().iter().enumerate() {
+                for (i, v) in problem.a.column(j).as_slice().iter().enumerate() {
                     if *v != 0.0 {
                         let e = self.sp_ptr[i] as usize;
                         self.sp_col[e] = j as u32;
                         self.sp_val[e] = *v;
                         self.sp_ptr[i] += 1;
+                        self.rnorm[i] += v * v;
                     }
                 }
             }
@@ -832,6 +826,9 @@ impl QpSolver {
             }
             self.sp_ptr[0] = 0;
             self.at.clear();
+            for r in self.rnorm.iter_mut() {
+                *r = r.sqrt();
+            }
         } else if m > 0 {
             self.at.resize(n * m, 0.0);
             for j in 0..n {
@@ -840,6 +837,12 @@ impl QpSolver {
                     *dst = *v;
                 }
             }
+            for (i, r) in self.rnorm.iter_mut().enumerate() {
+                *r = linalg::norm2(&self.at[i * n..(i + 1) * n]);
+            }
+        }
+        for (r, inv) in self.rnorm.iter().zip(self.rnorm_inv.iter_mut()) {
+            *inv = if *r > 0.0 { 1.0 / r } else { 1.0 };
         }
         Ok(())
     }

@@ -209,12 +209,15 @@ pub(crate) struct QuasiNewton {
 
 impl QuasiNewton {
     /// `cost_vars[k]`: variables of cost term k; `constraint_vars[t]` and `rows[t]`:
-    /// variables and row range of constraint term t.
+    /// variables and row range of constraint term t. The initial approximation is
+    /// `scale · diag(curvature)` (`curvature`: one entry per tangent coordinate).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn new(
         manifold: &CartesianProduct,
         kind: HessianUpdate,
         mode: HessianMode,
         scale: f64,
+        curvature: &[f64],
         cost_vars: &[Vec<usize>],
         constraint_vars: &[Vec<usize>],
         rows: &[Range<usize>],
@@ -225,7 +228,7 @@ impl QuasiNewton {
         let mut qn = Self {
             kind,
             mode,
-            diag0: vec![scale; n],
+            diag0: curvature.iter().map(|c| scale * c).collect(),
             n,
             grouped: DMatrix::zeros(0, 0),
             cost: Vec::new(),
@@ -277,8 +280,8 @@ impl QuasiNewton {
         qn
     }
 
-    /// Back to the initial approximation: scale · identity for the Lagrangian and the
-    /// costs, zero for the constraints. (A diagonal scale/z_t² from the typical steps was
+    /// Back to the initial approximation: scale · diag(curvature) for the Lagrangian and
+    /// the costs, zero for the constraints. (A diagonal scale/z_t² from the typical steps was
     /// tried and measured slower on cube stacking and on the posture examples.)
     pub(crate) fn reset(&mut self) {
         match self.mode {

@@ -144,6 +144,9 @@ pub struct Variable {
     pub bounds: Option<(Vec<f64>, Vec<f64>)>,
     /// Typical step per tangent coordinate (z_t of Sec. III-B); the manifold's default if `None`.
     pub typical_step: Option<Vec<f64>>,
+    /// Relative initial curvature per tangent coordinate (1 if `None`): the quasi-Newton
+    /// approximations start at `initial_hessian_scale · diag(curvature)` (Sec. III-D).
+    pub initial_curvature: Option<Vec<f64>>,
 }
 
 pub(crate) struct Term {
@@ -207,6 +210,7 @@ impl ProblemBuilder {
             initial: x,
             bounds: None,
             typical_step: None,
+            initial_curvature: None,
         });
         Ok(VariableId(self.variables.len() - 1))
     }
@@ -255,6 +259,38 @@ impl ProblemBuilder {
             });
         }
         var.typical_step = Some(steps.to_vec());
+        Ok(())
+    }
+
+    /// Sets the relative initial curvature of a variable (one positive number per tangent
+    /// coordinate, default 1): the quasi-Newton approximations of Sec. III-D start at
+    /// `SqpSettings::initial_hessian_scale · diag(curvature)` instead of a multiple of the
+    /// identity. Useful when the Lagrangian's curvature differs by orders of magnitude
+    /// between variables, e.g. contact forces that the constraints enter linearly and a
+    /// small cost weighs: starting them at unit curvature makes BFGS spend many
+    /// iterations learning that their steps may be long.
+    pub fn set_initial_curvature(
+        &mut self,
+        v: VariableId,
+        curvature: &[f64],
+    ) -> Result<(), ProblemError> {
+        let var = self.var_mut(v)?;
+        let n = var.manifold.tangent_size();
+        if curvature.len() != n {
+            return Err(ProblemError::BadSize {
+                what: format!("initial curvature of variable '{}'", var.name),
+                expected: n,
+                got: curvature.len(),
+            });
+        }
+        if let Some(i) = curvature.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(ProblemError::BadValue {
+                what: format!("initial curvature of variable '{}'", var.name),
+                index: i,
+                reason: "must be finite and positive".into(),
+            });
+        }
+        var.initial_curvature = Some(curvature.to_vec());
         Ok(())
     }
 
@@ -432,6 +468,7 @@ impl ProblemBuilder {
         let mut step_upper = vec![f64::INFINITY; manifold.repr_size()];
         let mut typical = vec![1.0; n];
         manifold.typical_step(&mut typical);
+        let mut curvature = vec![1.0; n];
         let mut has_bounds = false;
         for (i, v) in self.variables.iter().enumerate() {
             if let Some((lo, hi)) = &v.bounds {
@@ -442,6 +479,9 @@ impl ProblemBuilder {
             }
             if let Some(t) = &v.typical_step {
                 typical[manifold.tangent_range(i)].copy_from_slice(t);
+            }
+            if let Some(c) = &v.initial_curvature {
+                curvature[manifold.tangent_range(i)].copy_from_slice(c);
             }
         }
         Ok(Problem {
@@ -456,6 +496,7 @@ impl ProblemBuilder {
             var_upper: step_upper,
             has_bounds,
             typical_step: typical,
+            initial_curvature: curvature,
         })
     }
 }
@@ -507,6 +548,7 @@ pub struct Problem {
     pub(crate) var_upper: Vec<f64>,
     pub(crate) has_bounds: bool,
     pub(crate) typical_step: Vec<f64>,
+    pub(crate) initial_curvature: Vec<f64>,
 }
 
 impl std::fmt::Debug for Problem {
@@ -612,6 +654,11 @@ impl Problem {
     /// Typical step z_t per tangent coordinate.
     pub fn typical_step(&self) -> &[f64] {
         &self.typical_step
+    }
+    /// Relative initial curvature per tangent coordinate
+    /// ([`ProblemBuilder::set_initial_curvature`]; 1 by default).
+    pub fn initial_curvature(&self) -> &[f64] {
+        &self.initial_curvature
     }
 
     /// Evaluates the cost and the constraint values at `x`: returns f and writes c.

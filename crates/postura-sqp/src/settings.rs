@@ -101,6 +101,15 @@ pub struct SqpSettings {
     pub soc_in_main_phase: bool,
     /// Second-order correction in restoration, default on.
     pub soc_in_restoration: bool,
+    /// Resume the restoration phase that just ended (same sets I_l, I_u and restoration
+    /// Hessian) when the first main step after it is rejected, instead of shrinking the
+    /// radius until the main QP is infeasible again and diagnosing it anew (Sec. III-C).
+    /// Default off; the posture generator turns it on.
+    pub resume_restoration: bool,
+    /// After a rejected step, the next accepted step does not enlarge the trust region
+    /// even if it reached its boundary (the enlargement waits for a second success).
+    /// Default off; the posture generator turns it on.
+    pub cautious_growth: bool,
     /// Record a per-iteration log in the result, default true.
     pub record_log: bool,
     /// Settings of the QP solver.
@@ -127,6 +136,8 @@ impl Default for SqpSettings {
             initial_hessian_scale: 1.0,
             soc_in_main_phase: false,
             soc_in_restoration: true,
+            resume_restoration: false,
+            cautious_growth: false,
             record_log: true,
             qp: QpSettings::default(),
         }

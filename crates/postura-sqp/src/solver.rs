@@ -119,6 +119,9 @@ pub struct SqpSolver {
     pending_sets: Option<RestorationSets>,
     /// The sets of the running restoration phase (for its SOC).
     current_sets: Option<RestorationSets>,
+    /// The sets and Hessian of the restoration phase that just ended, kept until the
+    /// first main step after it is judged (a rejected step resumes that phase).
+    last_restoration: Option<(RestorationSets, QuasiNewton)>,
 }
 
 impl SqpSolver {
@@ -132,6 +135,7 @@ impl SqpSolver {
             ws: Workspace::default(),
             pending_sets: None,
             current_sets: None,
+            last_restoration: None,
         }
     }
 
@@ -287,6 +291,7 @@ impl SqpSolver {
             kind,
             mode,
             self.settings.initial_hessian_scale,
+            problem.initial_curvature(),
             &cost_vars,
             &cons_vars,
             &rows,
@@ -344,6 +349,7 @@ impl SqpSolver {
         // A QP solution carried over from the end of a restoration phase.
         let mut carried_qp = false;
         let mut last_reset = 0usize;
+        let mut last_rejected = false;
 
         let status = loop {
             if iterations >= set.max_iterations {
@@ -352,6 +358,11 @@ impl SqpSolver {
             iterations += 1;
 
             // QP (18)–(19) at x.
+            let after_restoration = carried_qp;
+            let prev_rejected = last_rejected;
+            if !carried_qp {
+                self.last_restoration = None;
+            }
             let outcome = if carried_qp {
                 carried_qp = false;
                 QpOutcome::Optimal
@@ -406,6 +417,7 @@ impl SqpSolver {
                         &mut stats,
                         &mut log,
                         &mut best,
+                        None,
                     );
                     match rest {
                         Ok(()) => {
@@ -459,7 +471,7 @@ impl SqpSolver {
                         self.accept_trial(problem, &mut hmain, false, &mut stats);
                         f = ft;
                         v = vt;
-                        if hit_tr {
+                        if hit_tr && !(prev_rejected && set.cautious_growth) {
                             rho = (2.0 * rho).min(set.rho_max);
                         }
                         if better(v, f, best, self.tolerances(false).0) {
@@ -484,6 +496,44 @@ impl SqpSolver {
                 QpStatus::Optimal,
                 accepted,
             );
+            last_rejected = !accepted;
+            if accepted {
+                self.last_restoration = None;
+            }
+            if !accepted && after_restoration && set.resume_restoration {
+                let tau_x = set.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
+                let pending = self
+                    .last_restoration
+                    .take()
+                    .filter(|(sets, _)| rest_violation(&self.ws.c, problem, sets) > 1e3 * tau_x);
+                if let Some((sets, h)) = pending {
+                    // The first main step after a restoration phase failed: the phase
+                    // was left too early; resume it (same sets and Hessian) rather than
+                    // shrink into an infeasible QP and diagnose it again.
+                    let rest = self.restoration(
+                        problem,
+                        &mut hmain,
+                        sets,
+                        &mut rho,
+                        &mut iterations,
+                        &mut restoration_iterations,
+                        &mut f,
+                        &mut v,
+                        &mut stats,
+                        &mut log,
+                        &mut best,
+                        Some(h),
+                    );
+                    match rest {
+                        Ok(()) => {
+                            filter.force(f, v);
+                            carried_qp = true;
+                            continue;
+                        }
+                        Err(s) => break s,
+                    }
+                }
+            }
             if !accepted {
                 if set.soc_in_main_phase && trial.is_some() {
                     match self.try_soc(
@@ -1443,9 +1493,13 @@ impl SqpSolver {
         stats: &mut SolveStats,
         log: &mut Vec<IterationRecord>,
         best: &mut (f64, f64),
+        resume: Option<QuasiNewton>,
     ) -> Result<(), Status> {
         let set = self.settings.clone();
-        let mut hrest = self.make_restoration_hessian(problem);
+        let mut hrest = match resume {
+            Some(h) => h,
+            None => self.make_restoration_hessian(problem),
+        };
         let mut rfilter = Filter::new(set.filter_margin, f64::INFINITY);
         let mut count = 0usize;
         self.ws.lambda_rest.fill(0.0);
@@ -1617,6 +1671,7 @@ impl SqpSolver {
                 QpOutcome::Optimal => {
                     self.current_sets = None;
                     self.ws.diag = None;
+                    self.last_restoration = Some((sets, hrest));
                     return Ok(());
                 }
                 QpOutcome::Infeasible => {
@@ -1647,6 +1702,7 @@ impl SqpSolver {
             set.restoration_hessian_update,
             set.restoration_hessian_mode,
             set.initial_hessian_scale,
+            problem.initial_curvature(),
             &[all],
             &cons_vars,
             &rows,

@@ -296,8 +296,8 @@ fn build_hs(p: &Hs) -> Problem {
     b.build().unwrap()
 }
 
-#[test]
-fn hock_schittkowski_problems_reach_their_published_optima() {
+/// Solves every Hock–Schittkowski problem with each of `settings`; returns the failures.
+fn hock_schittkowski_failures(settings: &[SqpSettings]) -> Vec<String> {
     let mut failures = Vec::new();
     for p in hock_schittkowski() {
         // Derivatives of every function, by finite differences.
@@ -309,7 +309,7 @@ fn hock_schittkowski_problems_reach_their_published_optima() {
             let mut f = DualFn::new("c", 1, move |x| vec![c(x)]);
             check_fd(&mut f, &[make::real(p.x0.len())], &[&p.x0]);
         }
-        for s in all_settings() {
+        for s in settings {
             let mut problem = build_hs(&p);
             let r = SqpSolver::new(s.clone()).solve(&mut problem);
             let err = (r.cost - p.optimum).abs() / (1.0 + p.optimum.abs());
@@ -323,7 +323,7 @@ fn hock_schittkowski_problems_reach_their_published_optima() {
                 failures.push(format!(
                     "{} with {}: {} after {} iterations, f = {} (f* = {}), violation {:.1e}",
                     p.name,
-                    label(&s),
+                    label(s),
                     r.status,
                     r.iterations,
                     r.cost,
@@ -338,7 +338,91 @@ fn hock_schittkowski_problems_reach_their_published_optima() {
             }
         }
     }
+    failures
+}
+
+#[test]
+fn hock_schittkowski_problems_reach_their_published_optima() {
+    let failures = hock_schittkowski_failures(&all_settings());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn resumed_restoration_and_cautious_growth_reach_the_same_optima() {
+    // The two trust-region/restoration options the posture generator turns on must not
+    // change where the solver ends on problems with published optima.
+    let settings: Vec<SqpSettings> = all_settings()
+        .into_iter()
+        .map(|s| SqpSettings {
+            resume_restoration: true,
+            cautious_growth: true,
+            ..s
+        })
+        .collect();
+    let failures = hock_schittkowski_failures(&settings);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn initial_curvature_is_checked_and_starts_quasi_newton_at_the_given_scale() {
+    let mut b = ProblemBuilder::new();
+    let x = b.add_variable("x", make::real(2), &[0.0, 0.0]).unwrap();
+    assert!(matches!(
+        b.set_initial_curvature(x, &[1.0]),
+        Err(ProblemError::BadSize { .. })
+    ));
+    assert!(matches!(
+        b.set_initial_curvature(x, &[1.0, 0.0]),
+        Err(ProblemError::BadValue { index: 1, .. })
+    ));
+    assert!(matches!(
+        b.set_initial_curvature(x, &[1.0, f64::NAN]),
+        Err(ProblemError::BadValue { index: 1, .. })
+    ));
+    // A badly scaled quadratic: curvature 1 along x0, 0.002 along x1 (whose typical step
+    // is large enough for the trust region not to limit it). Started at the true
+    // curvature, the first quasi-Newton step is Newton's; started at the identity, BFGS
+    // has to learn the scale of x1 first.
+    let solve = |curvature: Option<[f64; 2]>| {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variable("x", make::real(2), &[0.0, 0.0]).unwrap();
+        b.set_typical_step(x, &[1.0, 500.0]).unwrap();
+        if let Some(c) = curvature {
+            b.set_initial_curvature(x, &c).unwrap();
+        }
+        b.add_cost(
+            DualFn::new("quadratic", 1, |x| {
+                let a = x[0].clone() - 1.0;
+                let c = x[1].clone() - 300.0;
+                vec![0.5 * a.clone() * a + 0.001 * c.clone() * c]
+            }),
+            &[x],
+        )
+        .unwrap();
+        let mut p = b.build().unwrap();
+        assert_eq!(p.initial_curvature(), &curvature.unwrap_or([1.0, 1.0])[..]);
+        let settings = SqpSettings {
+            hessian_update: HessianUpdate::Bfgs,
+            ..SqpSettings::default()
+        };
+        SqpSolver::new(settings).solve(&mut p)
+    };
+    let plain = solve(None);
+    let scaled = solve(Some([1.0, 0.002]));
+    for r in [&plain, &scaled] {
+        assert_eq!(r.status, Status::Converged, "{}", r.message);
+        assert!(
+            (r.x[0] - 1.0).abs() < 1e-5 && (r.x[1] - 300.0).abs() < 1e-3,
+            "{:?}",
+            r.x
+        );
+    }
+    assert!(
+        scaled.iterations < plain.iterations,
+        "{} iterations with the true curvature, {} from the identity",
+        scaled.iterations,
+        plain.iterations
+    );
 }
 
 #[test]

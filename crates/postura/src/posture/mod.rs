@@ -26,15 +26,30 @@ pub use scenario::{
 };
 
 /// The SQP settings the posture generator starts from (scenarios and `bench postures`): the
-/// solver's defaults with a maximum trust-region radius of 4 typical steps instead of 2.
-/// From far starting postures the restoration and the first main iterations are limited
-/// by the radius; measured on the posture benchmark (4 contacts, n = 1.0, 100 problems):
-/// Talos BFGS 96% → 98% success and 39 → 33 ms, G1 self-scaled BFGS 92/95/93% → 96/96/94%
-/// (seeds 1/2/3). Cube stacking loses instances with it (self-scaled BFGS 100% → 97% at
-/// n = 7), so it is not the solver-wide default.
+/// solver's defaults with
+/// - a maximum trust-region radius of 4 typical steps instead of 2: from far starting
+///   postures the restoration and the first main iterations are limited by the radius
+///   (Talos BFGS 96% → 98% success, 39 → 33 ms on the posture benchmark at 4 contacts,
+///   n = 1.0);
+/// - [`postura_sqp::SqpSettings::resume_restoration`] and
+///   [`postura_sqp::SqpSettings::cautious_growth`]: posture problems often leave restoration
+///   with a main QP that is feasible only for long steps, whose first step is then rejected;
+///   resuming the phase saves the diagnosis of the next infeasible QP;
+/// - an elastic regularization of 0.1 instead of 1e-6 in the infeasibility diagnosis: the
+///   near-LP elastic problem took 250–500 dual iterations per diagnosis, most of the QP
+///   time; at 0.1 it takes about a quarter of that with the same success rates within
+///   ±1–2 points over the six Hessian options on Talos and G1 (Talos BFGS 22 → 14 ms, G1
+///   self-scaled BFGS 39 → 28 ms at 4 contacts, n = 1.0).
+///
+/// Cube stacking keeps the solver defaults (a radius of 4 there loses instances:
+/// self-scaled BFGS 100% → 97% at n = 7).
 pub fn posture_solver_settings() -> postura_sqp::SqpSettings {
-    postura_sqp::SqpSettings {
+    let mut s = postura_sqp::SqpSettings {
         rho_max: 4.0,
+        resume_restoration: true,
+        cautious_growth: true,
         ..postura_sqp::SqpSettings::default()
-    }
+    };
+    s.qp.elastic_regularization = 0.1;
+    s
 }

@@ -20,6 +20,17 @@ use postura_sqp::{
 use std::sync::Arc;
 use std::time::Instant;
 
+/// Relative initial curvature of the contact-force variables (Sec. III-D's initial
+/// quasi-Newton approximation), against 1 for the joints and the base. The forces enter
+/// every constraint linearly and the cost only through a small regularization, so the
+/// Lagrangian is nearly flat along them (internal forces between contacts above all);
+/// starting BFGS at unit curvature there makes it crawl for tens of iterations near the
+/// solution. Measured on `bench postures` (4 contacts, 100 problems, seed 1, from n = 0.2):
+/// Talos BFGS median 58 → 20 iterations, G1 62 → 20; 0.003–0.01 all do about as well,
+/// 0.001 and below lose the Talos gain. Not used when the cost has a torque term, which
+/// weighs the forces through Jᵀf (the `g1_standing` example: 38 → 43 iterations with it).
+pub const FORCE_INITIAL_CURVATURE: f64 = 0.005;
+
 /// Errors of the problem generator: each names the offending item.
 #[derive(Debug, thiserror::Error)]
 pub enum PostureError {
@@ -588,6 +599,12 @@ impl PostureSpec {
             .filter(|&i| spec.is_support(&spec.contacts[i]))
             .collect();
         let mut force_vars = Vec::new();
+        // A torque cost weighs the forces through Jᵀf: the Lagrangian is not flat along
+        // them then, and they keep the unit initial curvature.
+        let torque_cost = spec
+            .costs
+            .iter()
+            .any(|c| matches!(c, CostSpec::Torques { .. }));
         for (ci, c) in spec.contacts.iter().enumerate() {
             let item = format!("contact '{}'", c.name);
             let layout = spec.wrench_layout(c);
@@ -613,6 +630,10 @@ impl PostureSpec {
                 .add_variable(&format!("{} wrench", c.name), make::real(n), &init)
                 .map_err(pb(&item))?;
             b.set_typical_step(v, &vec![1.0; n]).map_err(pb(&item))?;
+            if !torque_cost {
+                b.set_initial_curvature(v, &vec![FORCE_INITIAL_CURVATURE; n])
+                    .map_err(pb(&item))?;
+            }
             force_vars.push(v);
         }
         // Constraints per contact: geometry and friction.

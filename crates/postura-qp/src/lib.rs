@@ -518,6 +518,11 @@ pub struct QpSolver {
     sp_ptr: Vec<u32>,
     sp_col: Vec<u32>,
     sp_val: Vec<f64>,
+    /// A compressed by columns first (row index, value; column starts), on the way to the
+    /// row compression.
+    cs_row: Vec<u32>,
+    cs_val: Vec<f64>,
+    cs_ptr: Vec<u32>,
     initial: Vec<Act>,
     tmp: Vec<f64>,
 }
@@ -554,6 +559,9 @@ impl QpSolver {
             sp_ptr: Vec::new(),
             sp_col: Vec::new(),
             sp_val: Vec::new(),
+            cs_row: Vec::new(),
+            cs_val: Vec::new(),
+            cs_ptr: Vec::new(),
             initial: Vec::new(),
             tmp: Vec::new(),
         }
@@ -794,16 +802,31 @@ impl QpSolver {
         }
         self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
         if self.sparse {
-            // Row counts, their prefix sums, then a scatter by columns in which sp_ptr[i]
-            // walks to the end of row i (and shifts back after).
+            // Compression by columns in A's storage order, branch-free (every entry is
+            // written, the cursor only advances past non-zeros, so a zero's slot is taken by
+            // the next entry; one spare slot takes a trailing zero): the branchy scatter it
+            // replaces mispredicted on most of the 7%-dense cube-stacking rows.
+            self.cs_row.resize(nnz + 1, 0);
+            self.cs_val.resize(nnz + 1, 0.0);
+            self.cs_ptr.clear();
+            let mut e = 0usize;
+            for j in 0..n {
+                self.cs_ptr.push(e as u32);
+                let col = problem.a.column(j);
+                for (i, v) in col.as_slice().iter().enumerate() {
+                    self.cs_row[e] = i as u32;
+                    self.cs_val[e] = *v;
+                    e += usize::from(*v != 0.0);
+                }
+            }
+            self.cs_ptr.push(e as u32);
+            debug_assert_eq!(e, nnz);
+            // Row counts, their prefix sums, then the scatter into rows, in which sp_ptr[i]
+            // walks to the end of row i (and shifts back after); all over the non-zeros only.
             self.sp_ptr.clear();
             self.sp_ptr.resize(m + 1, 0);
-            for j in 0..n {
-                for (i, v) in problem.a.column(j).as_slice().iter().enumerate() {
-                    if *v != 0.0 {
-                        self.sp_ptr[i + 1] += 1;
-                    }
-                }
+            for &i in &self.cs_row[..nnz] {
+                self.sp_ptr[i as usize + 1] += 1;
             }
             for i in 0..m {
                 self.sp_ptr[i + 1] += self.sp_ptr[i];
@@ -811,14 +834,14 @@ impl QpSolver {
             self.sp_col.resize(nnz, 0);
             self.sp_val.resize(nnz, 0.0);
             for j in 0..n {
-                for (i, v) in problem.a.column(j).as_slice().iter().enumerate() {
-                    if *v != 0.0 {
-                        let e = self.sp_ptr[i] as usize;
-                        self.sp_col[e] = j as u32;
-                        self.sp_val[e] = *v;
-                        self.sp_ptr[i] += 1;
-                        self.rnorm[i] += v * v;
-                    }
+                let range = self.cs_ptr[j] as usize..self.cs_ptr[j + 1] as usize;
+                for (&i, &v) in self.cs_row[range.clone()].iter().zip(&self.cs_val[range]) {
+                    let i = i as usize;
+                    let e = self.sp_ptr[i] as usize;
+                    self.sp_col[e] = j as u32;
+                    self.sp_val[e] = v;
+                    self.sp_ptr[i] += 1;
+                    self.rnorm[i] += v * v;
                 }
             }
             for i in (1..=m).rev() {

@@ -30,7 +30,10 @@ pub use scenario::{
 /// - a maximum trust-region radius of 4 typical steps instead of 2: from far starting
 ///   postures the restoration and the first main iterations are limited by the radius
 ///   (Talos BFGS 96% → 98% success, 39 → 33 ms on the posture benchmark at 4 contacts,
-///   n = 1.0);
+///   n = 1.0), and an initial radius of 2: a smaller one leaves more first QPs infeasible,
+///   each with its diagnosis (Talos BFGS 13.9 → 12.1 ms at n = 1.0 and 6.4 → 5.3 ms at
+///   n = 0.2, G1 9.1 → 7.1 ms at n = 0.2, success within ±2 points over the six options;
+///   4 was faster still but lost G1 self-scaled BFGS instances, 94% → 91%);
 /// - [`postura_sqp::SqpSettings::resume_restoration`] and
 ///   [`postura_sqp::SqpSettings::cautious_growth`]: posture problems often leave restoration
 ///   with a main QP that is feasible only for long steps, whose first step is then rejected;
@@ -45,6 +48,7 @@ pub use scenario::{
 /// self-scaled BFGS 100% → 97% at n = 7).
 pub fn posture_solver_settings() -> postura_sqp::SqpSettings {
     let mut s = postura_sqp::SqpSettings {
+        rho_initial: 2.0,
         rho_max: 4.0,
         resume_restoration: true,
         cautious_growth: true,

@@ -350,6 +350,7 @@ impl SqpSolver {
         let mut carried_qp = false;
         let mut last_reset = 0usize;
         let mut last_rejected = false;
+        let mut qp_failure_reset = false;
 
         let status = loop {
             if iterations >= set.max_iterations {
@@ -384,6 +385,15 @@ impl SqpSolver {
                         s,
                         false,
                     );
+                    // A QP that fails numerically is most often one whose quasi-Newton
+                    // Hessian has blown up (huge multipliers of nearly dependent rows make
+                    // huge y); restart the approximation once before giving up.
+                    if !qp_failure_reset {
+                        qp_failure_reset = true;
+                        hmain.reset();
+                        self.ws.active = None;
+                        continue;
+                    }
                     break Status::QpFailure;
                 }
                 QpOutcome::Infeasible => {
@@ -499,6 +509,7 @@ impl SqpSolver {
             last_rejected = !accepted;
             if accepted {
                 self.last_restoration = None;
+                qp_failure_reset = false;
             }
             if !accepted && after_restoration && set.resume_restoration {
                 let tau_x = set.primal_tolerance * (1.0 + inf_norm(&self.ws.x));

@@ -243,21 +243,7 @@ impl ProblemBuilder {
     /// Overrides the typical step z_t of a variable (one number per tangent coordinate).
     pub fn set_typical_step(&mut self, v: VariableId, steps: &[f64]) -> Result<(), ProblemError> {
         let var = self.var_mut(v)?;
-        let n = var.manifold.tangent_size();
-        if steps.len() != n {
-            return Err(ProblemError::BadSize {
-                what: format!("typical step of variable '{}'", var.name),
-                expected: n,
-                got: steps.len(),
-            });
-        }
-        if let Some(i) = steps.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(ProblemError::BadValue {
-                what: format!("typical step of variable '{}'", var.name),
-                index: i,
-                reason: "must be finite and positive".into(),
-            });
-        }
+        check_per_tangent(var, "typical step", steps)?;
         var.typical_step = Some(steps.to_vec());
         Ok(())
     }
@@ -275,21 +261,7 @@ impl ProblemBuilder {
         curvature: &[f64],
     ) -> Result<(), ProblemError> {
         let var = self.var_mut(v)?;
-        let n = var.manifold.tangent_size();
-        if curvature.len() != n {
-            return Err(ProblemError::BadSize {
-                what: format!("initial curvature of variable '{}'", var.name),
-                expected: n,
-                got: curvature.len(),
-            });
-        }
-        if let Some(i) = curvature.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
-            return Err(ProblemError::BadValue {
-                what: format!("initial curvature of variable '{}'", var.name),
-                index: i,
-                reason: "must be finite and positive".into(),
-            });
-        }
+        check_per_tangent(var, "initial curvature", curvature)?;
         var.initial_curvature = Some(curvature.to_vec());
         Ok(())
     }
@@ -793,4 +765,25 @@ fn write_mapped(
         JacobianSpace::Tangent => out.copy_from(&block),
         JacobianSpace::Representation => m.apply_retraction_jacobian(x, block, out),
     }
+}
+
+/// Checks a per-tangent-coordinate setting of `var`: one finite positive number per
+/// coordinate.
+fn check_per_tangent(var: &Variable, what: &str, values: &[f64]) -> Result<(), ProblemError> {
+    let n = var.manifold.tangent_size();
+    if values.len() != n {
+        return Err(ProblemError::BadSize {
+            what: format!("{what} of variable '{}'", var.name),
+            expected: n,
+            got: values.len(),
+        });
+    }
+    if let Some(i) = values.iter().position(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(ProblemError::BadValue {
+            what: format!("{what} of variable '{}'", var.name),
+            index: i,
+            reason: "must be finite and positive".into(),
+        });
+    }
+    Ok(())
 }

@@ -352,7 +352,33 @@ impl SqpSolver {
         let mut last_rejected = false;
         let mut qp_failure_reset = false;
 
+        // A restoration phase to run next: its sets, and its Hessian when resumed.
+        let mut restoration: Option<(RestorationSets, Option<QuasiNewton>)> = None;
+
         let status = loop {
+            if let Some((sets, resume)) = restoration.take() {
+                let rest = self.restoration(
+                    problem,
+                    &mut hmain,
+                    sets,
+                    &mut rho,
+                    &mut iterations,
+                    &mut restoration_iterations,
+                    &mut f,
+                    &mut v,
+                    &mut stats,
+                    &mut log,
+                    &mut best,
+                    resume,
+                );
+                match rest {
+                    Ok(()) => {
+                        filter.force(f, v);
+                        carried_qp = true;
+                    }
+                    Err(s) => break s,
+                }
+            }
             if iterations >= set.max_iterations {
                 break Status::MaxIterations;
             }
@@ -410,32 +436,13 @@ impl SqpSolver {
                         QpStatus::Infeasible,
                         false,
                     );
-                    // Restoration phase (Sec. III-C).
-                    let sets = match self.take_sets() {
-                        Some(s) => s,
-                        None => break Status::QpFailure,
-                    };
-                    let rest = self.restoration(
-                        problem,
-                        &mut hmain,
-                        sets,
-                        &mut rho,
-                        &mut iterations,
-                        &mut restoration_iterations,
-                        &mut f,
-                        &mut v,
-                        &mut stats,
-                        &mut log,
-                        &mut best,
-                        None,
-                    );
-                    match rest {
-                        Ok(()) => {
-                            filter.force(f, v);
-                            carried_qp = true;
+                    // Restoration phase (Sec. III-C), with the sets of this diagnosis.
+                    match self.take_sets() {
+                        Some(sets) => {
+                            restoration = Some((sets, None));
                             continue;
                         }
-                        Err(s) => break s,
+                        None => break Status::QpFailure,
                     }
                 }
                 QpOutcome::Optimal => {}
@@ -521,28 +528,8 @@ impl SqpSolver {
                     // The first main step after a restoration phase failed: the phase
                     // was left too early; resume it (same sets and Hessian) rather than
                     // shrink into an infeasible QP and diagnose it again.
-                    let rest = self.restoration(
-                        problem,
-                        &mut hmain,
-                        sets,
-                        &mut rho,
-                        &mut iterations,
-                        &mut restoration_iterations,
-                        &mut f,
-                        &mut v,
-                        &mut stats,
-                        &mut log,
-                        &mut best,
-                        Some(h),
-                    );
-                    match rest {
-                        Ok(()) => {
-                            filter.force(f, v);
-                            carried_qp = true;
-                            continue;
-                        }
-                        Err(s) => break s,
-                    }
+                    restoration = Some((sets, Some(h)));
+                    continue;
                 }
             }
             if !accepted {

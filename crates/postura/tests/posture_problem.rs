@@ -219,6 +219,27 @@ fn scenario_errors_name_file_line_and_field() {
 }
 
 #[test]
+fn solver_section_overrides_the_posture_defaults() {
+    let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
+    let defaults = postura::posture::posture_solver_settings();
+    let spec = parse_scenario(base, "s.toml", &ScenarioOptions::default()).unwrap();
+    assert!(spec.settings.resume_restoration && spec.settings.cautious_growth);
+    assert_eq!(
+        spec.settings.qp.elastic_regularization,
+        defaults.qp.elastic_regularization
+    );
+    let text = format!(
+        "[solver]\nresume_restoration = false\ncautious_growth = false\nelastic_regularization = 0.5\nrho_initial = 0.5\n{base}"
+    );
+    let spec = parse_scenario(&text, "s.toml", &ScenarioOptions::default()).unwrap();
+    assert!(!spec.settings.resume_restoration && !spec.settings.cautious_growth);
+    assert_eq!(spec.settings.qp.elastic_regularization, 0.5);
+    assert_eq!(spec.settings.rho_initial, 0.5);
+    let e = error_of(&format!("[solver]\nelastic_regularization = -1.0\n{base}"));
+    assert!(e.contains("solver.elastic_regularization"), "{e}");
+}
+
+#[test]
 fn rust_builder_api_solves_a_two_foot_posture() {
     use nalgebra::{Matrix3, Vector3};
     use postura::posture::*;
@@ -287,6 +308,44 @@ fn rust_builder_api_solves_a_two_foot_posture() {
         .unwrap();
     let c = model.center_of_mass(&mut data).unwrap();
     assert!((c.x - 0.03).abs() < 1e-6, "{c:?}");
+}
+
+#[test]
+fn force_variables_start_at_the_force_curvature_unless_a_torque_cost_weighs_them() {
+    use postura::posture::{CostSpec, FORCE_INITIAL_CURVATURE};
+    let spec = parse_scenario(DEFAULT_SCENARIO, "d", &ScenarioOptions::default()).unwrap();
+    assert!(!spec
+        .costs
+        .iter()
+        .any(|c| matches!(c, CostSpec::Torques { .. })));
+    let mut with_torques = spec.clone();
+    with_torques.costs.push(CostSpec::Torques {
+        robot: 0,
+        weight: 0.1,
+    });
+    for (spec, expect_scaled) in [(spec, true), (with_torques, false)] {
+        let pp = spec.build().unwrap();
+        let p = pp.problem();
+        let curvature = p.initial_curvature();
+        let mut col = 0;
+        let mut force_columns = 0;
+        for v in p.variables() {
+            let t = v.manifold.tangent_size();
+            let is_force = v.name.contains("wrench");
+            for c in &curvature[col..col + t] {
+                let expected = if is_force && expect_scaled {
+                    FORCE_INITIAL_CURVATURE
+                } else {
+                    1.0
+                };
+                assert_eq!(*c, expected, "variable '{}'", v.name);
+            }
+            force_columns += usize::from(is_force) * t;
+            col += t;
+        }
+        assert!(force_columns > 0);
+        assert_eq!(col, curvature.len());
+    }
 }
 
 #[test]

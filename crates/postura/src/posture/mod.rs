@@ -19,7 +19,7 @@ pub use functions::Plane;
 pub use problem::{
     ConeModel, ContactGeometry, ContactSpec, ContactWrench, CostSpec, EnvObject, EnvShape,
     PostureError, PostureProblem, PostureSolution, PostureSpec, RobotPosture, RobotSpec, Support,
-    TaskSpec, WrenchModel,
+    TaskSpec, WrenchModel, FORCE_INITIAL_CURVATURE,
 };
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,

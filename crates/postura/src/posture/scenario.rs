@@ -7,9 +7,13 @@
 //! ```toml
 //! gravity = [0, 0, -9.81]
 //!
-//! [solver]                         # SqpSettings overrides
+//! [solver]                         # SqpSettings overrides (defaults: posture_solver_settings)
 //! max_iterations = 300
 //! hessian_update = "bfgs-self-scaled"   # "bfgs" | "bfgs-self-scaled" | "sr1"
+//! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
+//! # rho_max, hessian_mode, restoration_hessian_update, restoration_hessian_mode,
+//! # soc_in_main_phase, initial_hessian_scale, resume_restoration, cautious_growth,
+//! # elastic_regularization (of the QP's infeasibility diagnosis)
 //!
 //! [[robot]]
 //! name = "humanoid"
@@ -109,6 +113,9 @@ struct SolverToml {
     restoration_hessian_mode: Option<Spanned<String>>,
     soc_in_main_phase: Option<bool>,
     initial_hessian_scale: Option<f64>,
+    resume_restoration: Option<bool>,
+    cautious_growth: Option<bool>,
+    elastic_regularization: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -1183,6 +1190,11 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
             s.initial_hessian_scale,
             &mut out.initial_hessian_scale,
         ),
+        (
+            "elastic_regularization",
+            s.elastic_regularization,
+            &mut out.qp.elastic_regularization,
+        ),
     ] {
         if let Some(v) = val {
             if !(v.is_finite() && v > 0.0) {
@@ -1197,6 +1209,12 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
     }
     if let Some(b) = s.soc_in_main_phase {
         out.soc_in_main_phase = b;
+    }
+    if let Some(b) = s.resume_restoration {
+        out.resume_restoration = b;
+    }
+    if let Some(b) = s.cautious_growth {
+        out.cautious_growth = b;
     }
     let upd = |x: &Option<Spanned<String>>,
                name: &str,

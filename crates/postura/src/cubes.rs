@@ -1212,6 +1212,10 @@ pub fn solve_instance(
 ///
 /// Medians are over the successful instances (over all instances when none succeeded);
 /// `median_time_per_iteration_s` is the median of each instance's time / iterations.
+fn unit_scale() -> f64 {
+    1.0
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BenchSummary {
     /// Always `"postura"`.
@@ -1224,6 +1228,10 @@ pub struct BenchSummary {
     /// Grouped or individual Hessian approximation.
     #[serde(default)]
     pub hessian_mode: String,
+    /// Scale of the initial quasi-Newton approximation
+    /// ([`postura_sqp::SqpSettings::initial_hessian_scale`]).
+    #[serde(default = "unit_scale")]
+    pub initial_hessian_scale: f64,
     /// Number of cubes.
     pub n_cubes: usize,
     /// Number of instances solved.
@@ -1329,6 +1337,7 @@ pub fn summarize(
         formulation: formulation.as_str().into(),
         hessian: settings.hessian_update.as_str().into(),
         hessian_mode: settings.hessian_mode.as_str().into(),
+        initial_hessian_scale: settings.initial_hessian_scale,
         n_cubes,
         instances: k,
         success_rate: if k == 0 {

@@ -369,6 +369,23 @@ fn cli_rejects_bad_arguments() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("dfp"), "{e}");
+    for bad in ["0", "-1", "nan", "inf", "x"] {
+        let e = parse(&[
+            "postura",
+            "bench",
+            "cubes",
+            "--instances",
+            "x.json",
+            "--initial-hessian-scale",
+            bad,
+        ])
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("--initial-hessian-scale") && e.contains(bad),
+            "{e}"
+        );
+    }
     let cli = parse(&[
         "postura",
         "bench",
@@ -407,6 +424,23 @@ fn cli_rejects_bad_arguments() {
     .unwrap();
     let e = format!("{:#}", postura::cli::run(cli).unwrap_err());
     assert!(e.contains("bad.jsonl") && e.contains("line 1"), "{e}");
+}
+
+#[test]
+fn summaries_record_the_initial_hessian_scale() {
+    let set = small_set();
+    let mut settings = bench_cubes::bench_settings(HessianUpdate::Bfgs, HessianMode::Grouped, None);
+    settings.initial_hessian_scale = 0.25;
+    let mut solver = SqpSolver::new(settings.clone());
+    let (o, _) = cubes::solve_instance(&set, 0, Formulation::Manifold, &mut solver).unwrap();
+    assert!(o.success, "{}", o.status);
+    let s = cubes::summarize(set.n_cubes, Formulation::Manifold, &settings, &[o]);
+    assert_eq!(s.initial_hessian_scale, 0.25);
+    // Older result files without the field read as the default scale.
+    let mut v = serde_json::to_value(&s).unwrap();
+    v.as_object_mut().unwrap().remove("initial_hessian_scale");
+    let back: cubes::BenchSummary = serde_json::from_value(v).unwrap();
+    assert_eq!(back.initial_hessian_scale, 1.0);
 }
 
 #[test]

@@ -52,6 +52,9 @@ pub struct CubesBenchArgs {
     /// Override the solver's maximum number of main-phase iterations.
     #[arg(long)]
     pub max_iterations: Option<usize>,
+    /// Scale of the initial quasi-Newton approximation (the solver's default is 1).
+    #[arg(long, value_parser = parse_positive, allow_hyphen_values = true)]
+    pub initial_hessian_scale: Option<f64>,
     /// Write every instance's final point here (one file, formulation and update only).
     #[arg(long)]
     pub solutions: Option<PathBuf>,
@@ -95,6 +98,13 @@ fn parse_hessians(s: &str) -> Result<HessianChoice, String> {
         })
         .collect::<Result<Vec<_>, _>>()
         .map(HessianChoice)
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a finite positive number, got '{s}'")),
+    }
 }
 
 fn parse_mode(s: &str) -> Result<HessianMode, String> {
@@ -295,6 +305,9 @@ pub fn run(args: &CubesBenchArgs) -> anyhow::Result<ExitCode> {
             for &update in &updates {
                 let mut settings = bench_settings(update, args.hessian_mode, args.max_iterations);
                 settings.record_log = args.log;
+                if let Some(h) = args.initial_hessian_scale {
+                    settings.initial_hessian_scale = h;
+                }
                 let outcomes = run_set(&set, formulation, &settings, &indices)?;
                 let summary = cubes::summarize(set.n_cubes, formulation, &settings, &outcomes);
                 {
@@ -370,15 +383,21 @@ struct Curve {
 
 fn curves(summaries: &[BenchSummary], reference: bool) -> Vec<Curve> {
     use plotters::style::RGBColor;
+    // Runs with another initial Hessian scale are separate curves (the scale is part of the
+    // mode label).
     let mut groups: BTreeMap<(String, String, String, String), Vec<&BenchSummary>> =
         BTreeMap::new();
     for s in summaries {
+        let mut mode = s.hessian_mode.clone();
+        if s.initial_hessian_scale != 1.0 {
+            mode.push_str(&format!(" H0 = {}", s.initial_hessian_scale));
+        }
         groups
             .entry((
                 s.solver.clone(),
                 s.formulation.clone(),
                 s.hessian.clone(),
-                s.hessian_mode.clone(),
+                mode,
             ))
             .or_default()
             .push(s);

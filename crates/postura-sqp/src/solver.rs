@@ -119,9 +119,6 @@ pub struct SqpSolver {
     pending_sets: Option<RestorationSets>,
     /// The sets of the running restoration phase (for its SOC).
     current_sets: Option<RestorationSets>,
-    /// The sets and Hessian of the restoration phase that just ended, kept until the
-    /// first main step after it is judged (a rejected step resumes that phase).
-    last_restoration: Option<(RestorationSets, QuasiNewton)>,
 }
 
 impl SqpSolver {
@@ -135,7 +132,6 @@ impl SqpSolver {
             ws: Workspace::default(),
             pending_sets: None,
             current_sets: None,
-            last_restoration: None,
         }
     }
 
@@ -354,6 +350,9 @@ impl SqpSolver {
 
         // A restoration phase to run next: its sets, and its Hessian when resumed.
         let mut restoration: Option<(RestorationSets, Option<QuasiNewton>)> = None;
+        // The sets and Hessian of the phase that just ended, for the one main iteration
+        // after it (a rejected step there resumes the phase).
+        let mut resumable: Option<(RestorationSets, QuasiNewton)> = None;
 
         let status = loop {
             if let Some((sets, resume)) = restoration.take() {
@@ -372,9 +371,10 @@ impl SqpSolver {
                     resume,
                 );
                 match rest {
-                    Ok(()) => {
+                    Ok(ended) => {
                         filter.force(f, v);
                         carried_qp = true;
+                        resumable = Some(ended);
                     }
                     Err(s) => break s,
                 }
@@ -385,11 +385,8 @@ impl SqpSolver {
             iterations += 1;
 
             // QP (18)–(19) at x.
-            let after_restoration = carried_qp;
             let prev_rejected = last_rejected;
-            if !carried_qp {
-                self.last_restoration = None;
-            }
+            let just_restored = resumable.take();
             let outcome = if carried_qp {
                 carried_qp = false;
                 QpOutcome::Optimal
@@ -515,14 +512,11 @@ impl SqpSolver {
             );
             last_rejected = !accepted;
             if accepted {
-                self.last_restoration = None;
                 qp_failure_reset = false;
             }
-            if !accepted && after_restoration && set.resume_restoration {
+            if !accepted && set.resume_restoration {
                 let tau_x = set.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
-                let pending = self
-                    .last_restoration
-                    .take()
+                let pending = just_restored
                     .filter(|(sets, _)| rest_violation(&self.ws.c, problem, sets) > 1e3 * tau_x);
                 if let Some((sets, h)) = pending {
                     // The first main step after a restoration phase failed: the phase
@@ -1476,7 +1470,9 @@ impl SqpSolver {
     /// Restoration phase (problem 20–21): minimizes the violation of the rows in I_l, I_u
     /// while keeping the others, with its own filter and Hessian, until QP (18) is
     /// feasible again. On success the main QP's solution at the new x is in the
-    /// workspace (to be used by the next main iteration) and f, v are updated.
+    /// workspace (to be used by the next main iteration), f, v are updated, and the phase's
+    /// final sets and Hessian are returned (to resume it, [`SqpSettings::resume_restoration`]).
+    /// `resume` continues with a Hessian from an earlier phase instead of a fresh one.
     #[allow(clippy::too_many_arguments)]
     fn restoration(
         &mut self,
@@ -1492,7 +1488,7 @@ impl SqpSolver {
         log: &mut Vec<IterationRecord>,
         best: &mut (f64, f64),
         resume: Option<QuasiNewton>,
-    ) -> Result<(), Status> {
+    ) -> Result<(RestorationSets, QuasiNewton), Status> {
         let set = self.settings.clone();
         let mut hrest = match resume {
             Some(h) => h,
@@ -1669,8 +1665,7 @@ impl SqpSolver {
                 QpOutcome::Optimal => {
                     self.current_sets = None;
                     self.ws.diag = None;
-                    self.last_restoration = Some((sets, hrest));
-                    return Ok(());
+                    return Ok((sets, hrest));
                 }
                 QpOutcome::Infeasible => {
                     if let Some(s2) = self.take_sets() {

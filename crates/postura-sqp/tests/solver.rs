@@ -296,9 +296,23 @@ fn build_hs(p: &Hs) -> Problem {
     b.build().unwrap()
 }
 
-/// Solves every Hock–Schittkowski problem with each of `settings`; returns the failures.
-fn hock_schittkowski_failures(settings: &[SqpSettings]) -> Vec<String> {
+/// Whether a log shows a resumed restoration: a rejected main step whose QP was feasible,
+/// followed directly by a restoration iteration (without resumption, a rejected step is
+/// followed by another main QP).
+fn resumes_restoration(log: &[IterationRecord]) -> bool {
+    log.windows(2).any(|w| {
+        w[0].phase == Phase::Main
+            && !w[0].accepted
+            && w[0].qp_status == postura_qp::QpStatus::Optimal
+            && w[1].phase == Phase::Restoration
+    })
+}
+
+/// Solves every Hock–Schittkowski problem with each of `settings`; returns the failures and
+/// the number of solves whose log shows a resumed restoration.
+fn hock_schittkowski_runs(settings: &[SqpSettings]) -> (Vec<String>, usize) {
     let mut failures = Vec::new();
+    let mut resumed = 0;
     for p in hock_schittkowski() {
         // Derivatives of every function, by finite differences.
         let cost = p.cost;
@@ -312,6 +326,7 @@ fn hock_schittkowski_failures(settings: &[SqpSettings]) -> Vec<String> {
         for s in settings {
             let mut problem = build_hs(&p);
             let r = SqpSolver::new(s.clone()).solve(&mut problem);
+            resumed += usize::from(resumes_restoration(&r.log));
             let err = (r.cost - p.optimum).abs() / (1.0 + p.optimum.abs());
             let ok = r.status == Status::Converged && err < 1e-6 && r.max_violation < 1e-7;
             if !ok && std::env::var("DEBUG_LOG").is_ok() {
@@ -338,13 +353,14 @@ fn hock_schittkowski_failures(settings: &[SqpSettings]) -> Vec<String> {
             }
         }
     }
-    failures
+    (failures, resumed)
 }
 
 #[test]
 fn hock_schittkowski_problems_reach_their_published_optima() {
-    let failures = hock_schittkowski_failures(&all_settings());
+    let (failures, resumed) = hock_schittkowski_runs(&all_settings());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert_eq!(resumed, 0, "resumption is off by default");
 }
 
 #[test]
@@ -359,7 +375,9 @@ fn resumed_restoration_and_cautious_growth_reach_the_same_optima() {
             ..s
         })
         .collect();
-    let failures = hock_schittkowski_failures(&settings);
+    // (None of these problems happens to resume a phase; the posture benchmark test
+    // `resumed_restoration_is_exercised_and_still_converges` covers one that does.)
+    let (failures, _) = hock_schittkowski_runs(&settings);
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 

@@ -348,3 +348,45 @@ fn trace_prints_the_iteration_log_of_one_problem_only() {
     };
     assert_eq!(strip(&plain), strip(&traced));
 }
+
+#[test]
+fn resumed_restoration_is_exercised_and_still_converges() {
+    // Built-in humanoid, 4 contacts, seed 1, problem 0 from its far start (n = 1.0): its
+    // first main step after a restoration phase is rejected. With resumption on (the
+    // posture default) the log shows the phase resumed; with it off, never; both converge
+    // to feasible points.
+    let robot = humanoid();
+    let o = opts(1);
+    let (problems, _) = generate_problems(&robot, &o, 4, 1, &|_| {}).unwrap();
+    let p = &problems[0];
+    let n = robot.model.repr_size();
+    let resumed = |log: &[postura_sqp::IterationRecord]| {
+        log.windows(2).any(|w| {
+            w[0].phase == postura_sqp::Phase::Main
+                && !w[0].accepted
+                && w[0].qp_status == postura_qp::QpStatus::Optimal
+                && w[1].phase == postura_sqp::Phase::Restoration
+        })
+    };
+    for resume in [true, false] {
+        let mut settings = HessianOption::default().settings(None);
+        settings.record_log = true;
+        settings.resume_restoration = resume;
+        let (mut problem, mut x) = build_problem(
+            &robot,
+            &o,
+            p.candidate,
+            &p.q_rand,
+            &p.targets,
+            settings.clone(),
+        )
+        .unwrap();
+        x[..n].copy_from_slice(&start_configuration(&robot.model, &p.q_star, &p.q0, 1.0));
+        problem.problem_mut().set_initial_point(&x).unwrap();
+        let (_, r) = problem.solve_with(&mut SqpSolver::new(settings));
+        assert!(r.status.is_converged(), "resume = {resume}: {}", r.message);
+        assert!(r.max_violation < 1e-6, "resume = {resume}");
+        assert!(r.restoration_iterations > 0, "resume = {resume}");
+        assert_eq!(resumed(&r.log), resume, "resume = {resume}");
+    }
+}

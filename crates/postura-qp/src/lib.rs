@@ -506,6 +506,14 @@ pub struct QpSolver {
     /// Upper triangular U with H = Uᵀ U (column-major).
     ufac: Vec<f64>,
     scratch: Vec<f64>,
+    /// The Hessian (or factor) entries `ufac` and `j_initial` were computed from, column by
+    /// column, with its form (`Some(true)` for a factor); `None` when nothing is cached.
+    /// An SQP solves the same QP matrix again after every rejected step, and the
+    /// factorization (O(n³)) is then skipped.
+    hessian_seen: Vec<f64>,
+    hessian_seen_form: Option<bool>,
+    /// J = U⁻¹ as the engine starts from it (the engine updates its copy).
+    j_initial: Vec<f64>,
     /// Aᵀ, i.e. the rows of A stored contiguously.
     at: Vec<f64>,
     rnorm: Vec<f64>,
@@ -550,6 +558,9 @@ impl QpSolver {
             elastic: ElasticWork::default(),
             ufac: Vec::new(),
             scratch: Vec::new(),
+            hessian_seen: Vec::new(),
+            hessian_seen_form: None,
+            j_initial: Vec::new(),
             at: Vec::new(),
             rnorm: Vec::new(),
             rnorm_inv: Vec::new(),
@@ -663,9 +674,15 @@ impl QpSolver {
         self.validate(problem, warm_start)?;
         let (n, m) = (problem.n(), problem.m());
         self.store_rows(problem)?;
-        self.factorize(problem)?;
         self.engine.prepare(n, m);
-        invert_upper_into(&self.ufac, n, &mut self.engine.j);
+        if self.same_hessian_as_cached(problem) {
+            self.engine.j.copy_from_slice(&self.j_initial);
+        } else {
+            self.hessian_seen_form = None;
+            self.factorize(problem)?;
+            invert_upper_into(&self.ufac, n, &mut self.engine.j);
+            self.cache_hessian(problem);
+        }
 
         // Initial working set: equalities (bounds, then rows), then the warm start.
         self.initial.clear();
@@ -810,13 +827,21 @@ impl QpSolver {
             self.cs_val.resize(nnz + 1, 0.0);
             self.cs_ptr.clear();
             let mut e = 0usize;
+            const BLOCK: usize = 8;
             for j in 0..n {
                 self.cs_ptr.push(e as u32);
                 let col = problem.a.column(j);
-                for (i, v) in col.as_slice().iter().enumerate() {
-                    self.cs_row[e] = i as u32;
-                    self.cs_val[e] = *v;
-                    e += usize::from(*v != 0.0);
+                // Blocks of zeros (most of them: the non-zeros of a column cluster in the
+                // rows of the terms of its variable) are skipped after one vectorized test.
+                for (b, block) in col.as_slice().chunks(BLOCK).enumerate() {
+                    if block.iter().fold(true, |z, v| z & (*v == 0.0)) {
+                        continue;
+                    }
+                    for (k, v) in block.iter().enumerate() {
+                        self.cs_row[e] = (b * BLOCK + k) as u32;
+                        self.cs_val[e] = *v;
+                        e += usize::from(*v != 0.0);
+                    }
                 }
             }
             self.cs_ptr.push(e as u32);
@@ -968,6 +993,45 @@ impl QpSolver {
         check_bounds("row bounds", ("l", "u"), p.l, p.u)?;
         check_bounds("simple bounds", ("zl", "zu"), p.zl, p.zu)?;
         Ok(())
+    }
+
+    /// Whether `problem`'s Hessian (or factor) is entry for entry the one `ufac` and
+    /// `j_initial` were computed from.
+    #[inline(always)]
+    fn same_hessian_as_cached(&self, p: &QpProblem<'_>) -> bool {
+        let (h, form) = match p.hessian {
+            Hessian::Matrix(h) => (h, false),
+            Hessian::Factor(f) => (f, true),
+        };
+        let n = p.n();
+        if self.hessian_seen_form != Some(form) || self.hessian_seen.len() != n * n {
+            return false;
+        }
+        (0..n).all(|j| {
+            let col = h.column(j);
+            // Bitwise, so that a NaN or a signed zero never passes for a cached value.
+            col.as_slice()
+                .iter()
+                .zip(&self.hessian_seen[j * n..(j + 1) * n])
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        })
+    }
+
+    /// Remembers the Hessian just factorized and the initial J.
+    #[inline(always)]
+    fn cache_hessian(&mut self, p: &QpProblem<'_>) {
+        let (h, form) = match p.hessian {
+            Hessian::Matrix(h) => (h, false),
+            Hessian::Factor(f) => (f, true),
+        };
+        let n = p.n();
+        self.hessian_seen.resize(n * n, 0.0);
+        for j in 0..n {
+            self.hessian_seen[j * n..(j + 1) * n].copy_from_slice(h.column(j).as_slice());
+        }
+        self.j_initial.clear();
+        self.j_initial.extend_from_slice(&self.engine.j);
+        self.hessian_seen_form = Some(form);
     }
 
     /// `ufac ← U` with `H = Uᵀ U`.

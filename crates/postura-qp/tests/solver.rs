@@ -145,6 +145,56 @@ fn factor_input_gives_same_solution() {
     }
 }
 
+/// One solver reused over a sequence in which the Hessian repeats (as after a rejected
+/// SQP step: same matrix, other bounds), changes, changes form or comes back: every solve
+/// must equal a fresh solver's (the factorization cache must never serve a stale factor).
+#[test]
+fn reused_solver_matches_fresh_solves_when_the_hessian_repeats_or_changes() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let a = random_qp(&mut rng, 10, 16, 0);
+    let mut b = random_qp(&mut rng, 10, 16, 0);
+    // Same Hessian as `a`, other gradient and tighter box: only the matrix repeats.
+    let mut a_box = a.clone();
+    a_box.g.iter_mut().for_each(|v| *v *= -0.5);
+    a_box.zl.iter_mut().for_each(|v| *v *= 0.5);
+    a_box.zu.iter_mut().for_each(|v| *v *= 0.5);
+    // A Hessian differing from `a`'s in one entry pair only.
+    let mut a_near = a.clone();
+    a_near.h[(3, 4)] += 1e-3;
+    a_near.h[(4, 3)] += 1e-3;
+    b.h[(0, 0)] += 1.0;
+    let la = a.h.clone().cholesky().expect("spd").l();
+    let sequence: Vec<(&OwnedQp, bool)> = vec![
+        (&a, false),
+        (&a_box, false),
+        (&a, false),
+        (&a_near, false),
+        (&a, false),
+        (&a, true),
+        (&a_box, true),
+        (&a, false),
+        (&b, false),
+        (&a_box, false),
+    ];
+    let mut reused = QpSolver::new(QpSettings::default());
+    for (k, (qp, as_factor)) in sequence.into_iter().enumerate() {
+        let mut p = qp.problem();
+        if as_factor {
+            p.hessian = Hessian::Factor(la.as_view());
+        }
+        let got = reused.solve(&p, None).expect("valid").clone();
+        let want = QpSolver::new(QpSettings::default())
+            .solve(&p, None)
+            .expect("valid")
+            .clone();
+        assert_eq!(got.status, want.status, "solve {k}");
+        assert_eq!(got.z, want.z, "solve {k}: z");
+        assert_eq!(got.row_multipliers, want.row_multipliers, "solve {k}");
+        assert_eq!(got.active_set, want.active_set, "solve {k}");
+        assert_eq!(got.objective, want.objective, "solve {k}");
+    }
+}
+
 #[test]
 fn multiplier_signs_follow_the_documented_convention() {
     // min ½‖z‖² − 3 z0 + 3 z1  s.t.  z0 ≤ 1 (row, upper), z1 ≥ −1 (row, lower), |z| ≤ 10.

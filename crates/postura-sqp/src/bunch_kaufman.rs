@@ -35,8 +35,8 @@ impl BunchKaufman {
             self.b = DMatrix::zeros(n, n);
         }
         self.work.copy_from(a);
-        self.l.fill(0.0);
-        self.b.fill(0.0);
+        self.l.as_mut_slice().fill(0.0);
+        self.b.as_mut_slice().fill(0.0);
         self.perm.clear();
         self.perm.extend(0..n);
         self.blocks.clear();

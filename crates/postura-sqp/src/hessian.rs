@@ -286,7 +286,7 @@ impl QuasiNewton {
     pub(crate) fn reset(&mut self) {
         match self.mode {
             HessianMode::Grouped => {
-                self.grouped.fill(0.0);
+                self.grouped.as_mut_slice().fill(0.0);
                 for i in 0..self.n {
                     self.grouped[(i, i)] = self.diag0[i];
                 }
@@ -310,9 +310,9 @@ impl QuasiNewton {
     /// objective is linear in c).
     pub(crate) fn assemble(&self, lambda: &[f64], out: &mut DMatrix<f64>) {
         match self.mode {
-            HessianMode::Grouped => out.copy_from(&self.grouped),
+            HessianMode::Grouped => out.as_mut_slice().copy_from_slice(self.grouped.as_slice()),
             HessianMode::Individual => {
-                out.fill(0.0);
+                out.as_mut_slice().fill(0.0);
                 for (s, h) in &self.cost {
                     add_local(out, &s.cols, h, 1.0);
                 }

@@ -702,7 +702,9 @@ impl Problem {
                 }
             }
         }
-        jac.fill(0.0);
+        // As one memset: nalgebra's `fill` walks the entries one by one (10% of a
+        // cube-stacking solve at n = 7 went there).
+        jac.as_mut_slice().fill(0.0);
         for t in &mut self.constraints {
             t.function.evaluate(
                 Args::new(x, &t.repr_ranges),

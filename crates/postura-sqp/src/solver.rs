@@ -85,6 +85,10 @@ struct Workspace {
     g_qp: Vec<f64>,
     h: DMatrix<f64>,
     f: DMatrix<f64>,
+    /// The H (and μ_min) `f` was computed from: after a rejected step the same H comes
+    /// again and its O(n³) factorization is skipped.
+    h_factored: DMatrix<f64>,
+    h_factored_mu: Option<f64>,
     typical: Vec<f64>,
     box_lo: Vec<f64>,
     box_hi: Vec<f64>,
@@ -232,6 +236,8 @@ impl SqpSolver {
                 g_qp: vec![0.0; n],
                 h: DMatrix::zeros(n, n),
                 f: DMatrix::zeros(n, n),
+                h_factored: DMatrix::zeros(n, n),
+                h_factored_mu: None,
                 typical: vec![0.0; n],
                 box_lo: vec![0.0; n],
                 box_hi: vec![0.0; n],
@@ -805,7 +811,18 @@ impl SqpSolver {
             QpKind::Restoration => &ws.lambda_rest,
         };
         hess.assemble(lambda, &mut ws.h);
-        regularized_factor(&mut self.bk, &ws.h, self.settings.mu_min, &mut ws.f);
+        let mu_min = self.settings.mu_min;
+        let same = ws.h_factored_mu == Some(mu_min)
+            && ws
+                .h
+                .iter()
+                .zip(ws.h_factored.iter())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if !same {
+            regularized_factor(&mut self.bk, &ws.h, mu_min, &mut ws.f);
+            ws.h_factored.copy_from(&ws.h);
+            ws.h_factored_mu = Some(mu_min);
+        }
         stats.regularization_time += t.elapsed();
 
         let t = Instant::now();
@@ -1079,7 +1096,15 @@ fn non_finite_function(
     if let Some(r) = c.iter().position(|v| !v.is_finite()) {
         return problem.constraint_name_of_row(r).map(str::to_string);
     }
-    // One contiguous scan; locate the row only when something is wrong.
+    // One contiguous branch-free scan (it vectorizes, unlike an early-exit search);
+    // locate the row only when something is wrong.
+    let all_finite = jac
+        .as_slice()
+        .chunks(256)
+        .all(|b| b.iter().fold(true, |ok, v| ok & v.is_finite()));
+    if all_finite {
+        return None;
+    }
     if let Some(k) = jac.as_slice().iter().position(|v| !v.is_finite()) {
         return problem
             .constraint_name_of_row(k % jac.nrows().max(1))

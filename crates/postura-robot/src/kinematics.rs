@@ -210,7 +210,7 @@ impl Model {
         check_len("link Jacobian columns", self.nv(), out.ncols())?;
         self.compute_joint_jacobians(data)?;
         let p = self.link_point_world(data, link, point_local);
-        out.fill(0.0);
+        zero_columns(&mut out);
         self.for_each_support_column(self.links[link].node, |c| {
             let w = data.col_w[c];
             let v = data.col_v[c] + w.cross(&p);
@@ -236,7 +236,7 @@ impl Model {
         check_len("point Jacobian columns", self.nv(), out.ncols())?;
         self.compute_joint_jacobians(data)?;
         let p = self.link_point_world(data, link, point_local);
-        out.fill(0.0);
+        zero_columns(&mut out);
         self.for_each_support_column(self.links[link].node, |c| {
             let v = data.col_v[c] + data.col_w[c].cross(&p);
             for r in 0..3 {
@@ -313,5 +313,13 @@ impl Model {
             }
         }
         Ok(data.h[0] * inv_m)
+    }
+}
+
+/// Zeroes a matrix view one contiguous column at a time (nalgebra's `fill` walks the
+/// entries one by one).
+pub(crate) fn zero_columns(m: &mut DMatrixViewMut<'_, f64>) {
+    for c in 0..m.ncols() {
+        m.column_mut(c).as_mut_slice().fill(0.0);
     }
 }

@@ -156,7 +156,7 @@ impl Model {
         self.check_wrenches(wrenches)?;
         self.compute_joint_jacobians(data)?;
         self.accumulate_wrenches(data, wrenches, true);
-        dtau_dq.fill(0.0);
+        crate::kinematics::zero_columns(&mut dtau_dq);
         let b = self.base_nv();
         let nn = self.node_count();
         // Q_m = v_k × F_m + P_m ω_k − ω_k tr P_m for every joint column k of node m.
@@ -193,7 +193,7 @@ impl Model {
                 dtau_dq[(c, k)] = -wc.dot(&data.qcol[k]);
             }
         }
-        dtau_dw.fill(0.0);
+        crate::kinematics::zero_columns(&mut dtau_dw);
         for (e, w) in wrenches.iter().enumerate() {
             let (r, _) = self.link_placement(data, w.link);
             let p = self.link_point_world(data, w.link, &w.point);

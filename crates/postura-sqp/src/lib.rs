@@ -56,8 +56,8 @@ pub use error::ProblemError;
 pub use filter::Filter;
 pub use linear::LinearFunction;
 pub use problem::{
-    Args, Function, FunctionId, JacobianSpace, OwnedArgs, Problem, ProblemBuilder, Variable,
-    VariableId,
+    zero_jacobian, Args, Function, FunctionId, JacobianSpace, OwnedArgs, Problem, ProblemBuilder,
+    Variable, VariableId,
 };
 pub use result::{IterationRecord, KktResiduals, Phase, SolveResult, SolveStats, Status};
 pub use settings::{HessianMode, HessianUpdate, SqpSettings};

@@ -101,6 +101,15 @@ impl OwnedArgs {
     }
 }
 
+/// Sets every entry of a Jacobian view to zero, one contiguous column at a time (a view's
+/// columns are contiguous; nalgebra's `fill` walks the entries one by one, several times
+/// slower). For [`Function::evaluate`] implementations that write a few entries only.
+pub fn zero_jacobian(j: &mut DMatrixViewMut<'_, f64>) {
+    for c in 0..j.ncols() {
+        j.column_mut(c).as_mut_slice().fill(0.0);
+    }
+}
+
 /// A vector function of a few variables: a cost term (output size 1) or a constraint block.
 ///
 /// Implementations are written on their own variables only; the automatic mapping plugs

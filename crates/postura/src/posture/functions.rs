@@ -18,7 +18,7 @@ use nalgebra::{DMatrix, DMatrixViewMut, Matrix3, Vector3};
 use postura_robot::{
     CollisionModel, ConvexShape, ExternalWrench, WorldShape, WRENCH_DERIVATIVE_COLUMNS,
 };
-use postura_sqp::{Args, Function, JacobianSpace};
+use postura_sqp::{zero_jacobian, Args, Function, JacobianSpace};
 use std::sync::Arc;
 
 fn v3(s: &[f64]) -> Vector3<f64> {
@@ -28,7 +28,7 @@ fn v3(s: &[f64]) -> Vector3<f64> {
 fn fail(value: &mut [f64], jac: Option<DMatrixViewMut<'_, f64>>) {
     value.fill(f64::NAN);
     if let Some(mut j) = jac {
-        j.fill(0.0);
+        zero_jacobian(&mut j);
     }
 }
 
@@ -182,7 +182,7 @@ impl Function for FrameTarget {
         let mut row = 0;
         let mut jac = jac;
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
         }
         if let Some((t, axes)) = self.target_pos {
             for k in 0..3 {
@@ -306,7 +306,7 @@ impl Function for PlanarContact {
         value[2] = y.dot(&n);
         value[3] = z.dot(&n);
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             let RobotState { model, data, .. } = &mut *st;
             if model
                 .link_jacobian(data, self.link, &self.pos, self.jac6.as_view_mut())
@@ -415,7 +415,7 @@ impl Function for PointOnPlane {
             value[k] = dirs[k].dot(&d);
         }
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             let RobotState { model, data, .. } = &mut *st;
             if model
                 .point_jacobian(data, self.link, &self.pos, self.jac3.as_view_mut())
@@ -555,7 +555,7 @@ impl Function for Gaze {
             value[k] = r.column(k).dot(&d);
         }
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             let RobotState { model, data, .. } = &mut *st;
             if model
                 .link_jacobian(data, self.link, &self.pos, self.jac6.as_view_mut())
@@ -806,7 +806,7 @@ impl Function for Statics {
             return fail(value, jac);
         }
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             for r in 0..base_rows {
                 self.core.write_row(j, r, r, self.inv_unit);
             }
@@ -876,7 +876,7 @@ impl Function for TorqueCost {
         }
         value[0] = self.weight * s;
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             for (jj, c) in self.scale.iter().enumerate() {
                 let f = 2.0 * self.weight * self.tau[b + jj] / (c * c);
                 self.core.write_row(j, 0, b + jj, f);
@@ -967,7 +967,7 @@ impl Function for FrictionCone {
         let n = self.normal;
         let rp = self.rows_per_point();
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
         }
         let k = self.faces.len();
         let apothem = if k > 0 {
@@ -1277,7 +1277,7 @@ impl Function for PostureCost {
         };
         let mut s = 0.0;
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
         }
         for (k, v) in q.iter().enumerate() {
             let d = v - self.reference[qoff + k];
@@ -1410,7 +1410,7 @@ impl Function for DesiredForce {
         let e = total.dot(&self.direction) - self.target;
         value[0] = self.weight * e * e;
         if let Some(j) = jac.as_mut() {
-            j.fill(0.0);
+            zero_jacobian(j);
             for p in 0..self.points {
                 for i in 0..3 {
                     j[(0, 3 * p + i)] = 2.0 * self.weight * e * self.direction[i] * self.unit;

@@ -443,6 +443,13 @@ fn check_bounds(
     lo: &[f64],
     hi: &[f64],
 ) -> Result<(), QpError> {
+    // One branch-free pass (it vectorizes); the offending index is located only on failure.
+    let ok = lo.iter().zip(hi).fold(true, |ok, (&l, &u)| {
+        ok & !(l.is_nan() || l == f64::INFINITY || u.is_nan() || u == f64::NEG_INFINITY || l > u)
+    });
+    if ok {
+        return Ok(());
+    }
     for (i, (&l, &u)) in lo.iter().zip(hi).enumerate() {
         if l.is_nan() || l == f64::INFINITY {
             return Err(QpError::NotFinite {
@@ -946,17 +953,12 @@ impl QpSolver {
             Hessian::Matrix(_) => "hessian",
             Hessian::Factor(_) => "hessian factor",
         };
-        let mut hmax = 0.0f64;
         for j in 0..n {
             let col = h.column(j);
             let col = col.as_slice();
-            // Branch-free scan of the column; the offending entry is located only on failure.
-            let mut ok = true;
-            for v in col {
-                ok &= v.is_finite();
-                hmax = hmax.max(v.abs());
-            }
-            if !ok {
+            // Branch-free scan of the column (it vectorizes); the offending entry is located
+            // only on failure.
+            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
                 let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
                 return Err(QpError::NotFiniteEntry {
                     what: hname,
@@ -966,6 +968,7 @@ impl QpSolver {
             }
         }
         if let Hessian::Matrix(h) = p.hessian {
+            let hmax = h.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let tol = s.symmetry_tolerance * hmax;
             for j in 0..n {
                 for i in 0..j {

@@ -92,9 +92,15 @@ pub struct SqpSettings {
     pub restoration_hessian_update: HessianUpdate,
     /// Grouped or individual updates in restoration, default grouped.
     pub restoration_hessian_mode: HessianMode,
-    /// μ_min of the Bunch–Kaufman regularization (Sec. III-D), default 1e-6
-    /// (relative to the largest absolute eigenvalue estimate, floored at this value).
+    /// μ_min of the Bunch–Kaufman regularization (Sec. III-D) of the main-phase Hessian,
+    /// default 1e-6 (relative to the largest absolute eigenvalue estimate, floored at this
+    /// value). Larger values clip more of the small curvatures: shorter, more often
+    /// accepted steps (the posture generator uses 3e-5, measured there).
     pub mu_min: f64,
+    /// μ_min of the restoration-phase Hessian (same meaning), default 1e-6. Kept apart from
+    /// [`SqpSettings::mu_min`]: on the posture benchmark a larger μ_min in restoration
+    /// costs success (individual updates lost 10 points), in the main phase it does not.
+    pub restoration_mu_min: f64,
     /// Scale of the initial Hessian approximation (a multiple of the identity), default 1.
     pub initial_hessian_scale: f64,
     /// Second-order correction in the main phase (Sec. III-C), default off.
@@ -116,6 +122,45 @@ pub struct SqpSettings {
     pub qp: QpSettings,
 }
 
+impl SqpSettings {
+    /// Checks the numeric settings: `Err` names the first invalid field and its value
+    /// (tolerances, radii, scales and μ_min must be finite and positive, the filter margin
+    /// and the sufficient-decrease factor in [0, 1), ρ_min ≤ ρ_initial ≤ ρ_max). The QP's own settings are checked by the QP solver.
+    pub fn check(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("primal_tolerance", self.primal_tolerance),
+            ("dual_tolerance", self.dual_tolerance),
+            ("rho_initial", self.rho_initial),
+            ("rho_min", self.rho_min),
+            ("rho_max", self.rho_max),
+            ("mu_min", self.mu_min),
+            ("restoration_mu_min", self.restoration_mu_min),
+            ("initial_hessian_scale", self.initial_hessian_scale),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!(
+                    "setting {name} must be finite and positive, got {v}"
+                ));
+            }
+        }
+        for (name, v) in [
+            ("filter_margin", self.filter_margin),
+            ("sufficient_decrease", self.sufficient_decrease),
+        ] {
+            if !((0.0..1.0).contains(&v)) {
+                return Err(format!("setting {name} must be in [0, 1), got {v}"));
+            }
+        }
+        if !(self.rho_min <= self.rho_initial && self.rho_initial <= self.rho_max) {
+            return Err(format!(
+                "settings need rho_min <= rho_initial <= rho_max, got {} / {} / {}",
+                self.rho_min, self.rho_initial, self.rho_max
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for SqpSettings {
     fn default() -> Self {
         Self {
@@ -133,6 +178,7 @@ impl Default for SqpSettings {
             restoration_hessian_update: HessianUpdate::default(),
             restoration_hessian_mode: HessianMode::Grouped,
             mu_min: 1e-6,
+            restoration_mu_min: 1e-6,
             initial_hessian_scale: 1.0,
             soc_in_main_phase: false,
             soc_in_restoration: true,

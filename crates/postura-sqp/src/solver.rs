@@ -151,12 +151,22 @@ impl SqpSolver {
 
     /// Solves the problem from its initial point, with zero initial multipliers.
     pub fn solve(&mut self, problem: &mut Problem) -> SolveResult {
+        if let Err(e) = self.settings.check() {
+            let mut r = self.failure_result(problem, Status::BadProblem);
+            r.message = e;
+            return r;
+        }
         self.solve_impl(problem, None)
     }
 
     /// Solves the problem from its initial point with the given initial multipliers
     /// (one per constraint row), e.g. from a previous solve of a nearby problem.
     pub fn solve_with_multipliers(&mut self, problem: &mut Problem, lambda: &[f64]) -> SolveResult {
+        if let Err(e) = self.settings.check() {
+            let mut r = self.failure_result(problem, Status::BadProblem);
+            r.message = e;
+            return r;
+        }
         if lambda.len() != problem.constraint_rows() {
             let mut r = self.failure_result(problem, Status::BadProblem);
             r.message = format!(
@@ -811,7 +821,10 @@ impl SqpSolver {
             QpKind::Restoration => &ws.lambda_rest,
         };
         hess.assemble(lambda, &mut ws.h);
-        let mu_min = self.settings.mu_min;
+        let mu_min = match kind {
+            QpKind::Main => self.settings.mu_min,
+            QpKind::Restoration => self.settings.restoration_mu_min,
+        };
         let same = ws.h_factored_mu == Some(mu_min)
             && ws
                 .h

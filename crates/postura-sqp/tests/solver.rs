@@ -876,3 +876,84 @@ fn nan_at_the_initial_point_is_reported_by_name() {
     assert_eq!(r.status, Status::NonFiniteFunction);
     assert!(r.message.contains("log cost"), "{}", r.message);
 }
+
+#[test]
+fn invalid_settings_are_reported_by_name_without_solving() {
+    let p = &hock_schittkowski()[6]; // hs71
+    let mut problem = build_hs(p);
+    assert_eq!(SqpSettings::default().check(), Ok(()));
+    let cases: Vec<(SqpSettings, &str)> = vec![
+        (
+            SqpSettings {
+                mu_min: 0.0,
+                ..SqpSettings::default()
+            },
+            "mu_min",
+        ),
+        (
+            SqpSettings {
+                restoration_mu_min: f64::NAN,
+                ..SqpSettings::default()
+            },
+            "restoration_mu_min",
+        ),
+        (
+            SqpSettings {
+                primal_tolerance: -1e-8,
+                ..SqpSettings::default()
+            },
+            "primal_tolerance",
+        ),
+        (
+            SqpSettings {
+                filter_margin: 1.0,
+                ..SqpSettings::default()
+            },
+            "filter_margin",
+        ),
+        (
+            SqpSettings {
+                rho_initial: 5.0,
+                ..SqpSettings::default()
+            },
+            "rho_initial <= rho_max",
+        ),
+    ];
+    for (settings, name) in cases {
+        let err = settings.check().expect_err(name);
+        assert!(err.contains(name), "{name}: {err}");
+        let mut solver = SqpSolver::new(settings);
+        let res = solver.solve(&mut problem);
+        assert_eq!(res.status, Status::BadProblem, "{name}");
+        assert!(res.message.contains(name), "{name}: {}", res.message);
+        // Nothing was solved: the initial point comes back unchanged.
+        assert_eq!(res.x, problem.initial_point(), "{name}");
+        assert_eq!(res.iterations, 0, "{name}");
+    }
+}
+
+/// The main phase and restoration have separate regularization floors; raising either
+/// (or both) moderately keeps the Hock–Schittkowski optima.
+#[test]
+fn main_and_restoration_regularization_floors_are_separate_settings() {
+    for p in hock_schittkowski().iter().take(8) {
+        let reference = SqpSolver::new(SqpSettings::default()).solve(&mut build_hs(p));
+        assert_eq!(reference.status, Status::Converged, "{}", p.name);
+        for (mu, mu_rest) in [(3e-5, 1e-6), (1e-6, 3e-5), (1e-4, 1e-4)] {
+            let settings = SqpSettings {
+                mu_min: mu,
+                restoration_mu_min: mu_rest,
+                ..SqpSettings::default()
+            };
+            let res = SqpSolver::new(settings).solve(&mut build_hs(p));
+            assert_eq!(res.status, Status::Converged, "{} μ {mu}/{mu_rest}", p.name);
+            assert!(
+                (res.cost - reference.cost).abs() <= 1e-5 * (1.0 + reference.cost.abs()),
+                "{} μ {mu}/{mu_rest}: {} vs {}",
+                p.name,
+                res.cost,
+                reference.cost
+            );
+        }
+    }
+}

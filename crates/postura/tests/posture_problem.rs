@@ -237,6 +237,21 @@ fn solver_section_overrides_the_posture_defaults() {
     assert_eq!(spec.settings.rho_initial, 0.5);
     let e = error_of(&format!("[solver]\nelastic_regularization = -1.0\n{base}"));
     assert!(e.contains("solver.elastic_regularization"), "{e}");
+    // The two regularization floors, main phase and restoration.
+    assert_eq!(defaults.mu_min, postura::posture::POSTURE_MU_MIN);
+    assert_eq!(defaults.restoration_mu_min, 1e-6);
+    let text = format!("[solver]\nmu_min = 1e-5\nrestoration_mu_min = 2e-6\n{base}");
+    let spec = parse_scenario(&text, "s.toml", &ScenarioOptions::default()).unwrap();
+    assert_eq!(spec.settings.mu_min, 1e-5);
+    assert_eq!(spec.settings.restoration_mu_min, 2e-6);
+    let e = error_of(&format!("[solver]\nrestoration_mu_min = 0.0\n{base}"));
+    assert!(e.contains("solver.restoration_mu_min"), "{e}");
+    // Settings valid one by one but not together are reported too, naming the section.
+    let e = error_of(&format!("[solver]\nrho_initial = 8.0\n{base}"));
+    assert!(
+        e.contains("solver") && e.contains("rho_initial <= rho_max"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -25,8 +25,18 @@ pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
 
+/// μ_min of the main-phase Hessian regularization in the posture generator (Sec. III-D;
+/// the solver's default is 1e-6, kept in restoration): the eigenvalues below 3e-5 times the
+/// largest are raised to that floor. Measured on the posture benchmark (4 contacts, n = 1.0,
+/// half-sitting blend, seeds 1–6, 600 problems per robot): G1 self-scaled BFGS 21.1 → 18.4
+/// ms median with the same success (93.3% → 93.2%), Talos 12.6 → 11.6 ms (97.7% → 97.5%);
+/// 1e-4 is faster still (G1 17.1 ms) but loses more than a point of success, and applying it
+/// in restoration too loses up to 10 points with individual updates.
+pub const POSTURE_MU_MIN: f64 = 3e-5;
+
 /// The SQP settings the posture generator starts from (scenarios and `bench postures`): the
 /// solver's defaults with
+/// - μ_min = [`POSTURE_MU_MIN`] in the main phase (see there);
 /// - a maximum trust-region radius of 4 typical steps instead of 2: from far starting
 ///   postures the restoration and the first main iterations are limited by the radius
 ///   (Talos BFGS 96% → 98% success, 39 → 33 ms on the posture benchmark at 4 contacts,
@@ -52,6 +62,7 @@ pub fn posture_solver_settings() -> postura_sqp::SqpSettings {
         rho_max: 4.0,
         resume_restoration: true,
         cautious_growth: true,
+        mu_min: POSTURE_MU_MIN,
         ..postura_sqp::SqpSettings::default()
     };
     s.qp.elastic_regularization = 0.1;

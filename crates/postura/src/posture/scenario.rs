@@ -13,7 +13,8 @@
 //! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
 //! # rho_max, hessian_mode, restoration_hessian_update, restoration_hessian_mode,
 //! # soc_in_main_phase, initial_hessian_scale, resume_restoration, cautious_growth,
-//! # elastic_regularization (of the QP's infeasibility diagnosis)
+//! # elastic_regularization (of the QP's infeasibility diagnosis), mu_min,
+//! # restoration_mu_min (Bunch–Kaufman regularization floors, main phase / restoration)
 //!
 //! [[robot]]
 //! name = "humanoid"
@@ -116,6 +117,8 @@ struct SolverToml {
     resume_restoration: Option<bool>,
     cautious_growth: Option<bool>,
     elastic_regularization: Option<f64>,
+    mu_min: Option<f64>,
+    restoration_mu_min: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -1195,6 +1198,12 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
             s.elastic_regularization,
             &mut out.qp.elastic_regularization,
         ),
+        ("mu_min", s.mu_min, &mut out.mu_min),
+        (
+            "restoration_mu_min",
+            s.restoration_mu_min,
+            &mut out.restoration_mu_min,
+        ),
     ] {
         if let Some(v) = val {
             if !(v.is_finite() && v > 0.0) {
@@ -1267,6 +1276,9 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
         "restoration_hessian_mode",
         &mut out.restoration_hessian_mode,
     )?;
+    if let Err(e) = out.check() {
+        return ctx.err(0, "solver", e);
+    }
     Ok(out)
 }
 

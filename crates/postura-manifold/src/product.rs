@@ -65,7 +65,7 @@ impl CartesianProduct {
             let r = self.tangent_range(i);
             let t = r.len();
             scratch.clear();
-            scratch.resize(t * t + t, 0.0);
+            scratch.resize(t * t + t * n, 0.0);
             let (tm, v) = scratch.split_at_mut(t * t);
             // Column k of the block: the transport of e_k.
             for k in 0..t {
@@ -74,20 +74,27 @@ impl CartesianProduct {
                 p.transport(self.sub_point(x, i), self.sub_tangent(z, i), col);
             }
             // Rows r of H: H[r, c] ← T H[r, c] for every column c.
+            let v = &mut v[..];
             for c in 0..n {
                 let hc = &mut h.as_mut_slice()[c * n + r.start..c * n + r.end];
-                v.copy_from_slice(hc);
+                v[..t].copy_from_slice(hc);
                 for (a, out) in hc.iter_mut().enumerate() {
                     *out = (0..t).map(|b| tm[b * t + a] * v[b]).sum();
                 }
             }
-            // Columns r of H: H[row, r] ← H[row, r] Tᵀ, i.e. new column a = Σ_b T[a, b] col b.
-            for row in 0..n {
-                for (b, vb) in v.iter_mut().enumerate() {
-                    *vb = h[(row, r.start + b)];
-                }
-                for a in 0..t {
-                    h[(row, r.start + a)] = (0..t).map(|b| tm[b * t + a] * v[b]).sum();
+            // Columns r of H: H[:, r] ← H[:, r] Tᵀ, i.e. new column a = Σ_b T[a, b] old column
+            // b. The t columns are contiguous (column-major): copy them, then combine them
+            // whole, which vectorizes (an entry-by-entry walk over the rows did not).
+            let cols = &mut h.as_mut_slice()[r.start * n..r.end * n];
+            v.copy_from_slice(cols);
+            for a in 0..t {
+                let out = &mut cols[a * n..(a + 1) * n];
+                out.fill(0.0);
+                for b in 0..t {
+                    let w = tm[b * t + a];
+                    for (o, x) in out.iter_mut().zip(&v[b * n..(b + 1) * n]) {
+                        *o += w * x;
+                    }
                 }
             }
         }

@@ -781,6 +781,11 @@ impl SqpSolver {
         for j in 0..n {
             let src = &ws.jac.as_slice()[j * m..(j + 1) * m];
             let dst = &mut ws.a.as_mut_slice()[j * mq..j * mq + r];
+            if r == m {
+                // Every row kept (cube stacking keeps them all): one memcpy per column.
+                dst.copy_from_slice(src);
+                continue;
+            }
             for (d, &i) in dst.iter_mut().zip(&ws.qp_rows) {
                 *d = src[i];
             }

@@ -778,14 +778,12 @@ impl SqpSolver {
         }
         let r = ws.qp_rows.len();
         let mq = m + k;
-        for j in 0..n {
+        // Every row kept and no tangent constraint (cube stacking): the QP reads the
+        // Jacobian itself, no copy.
+        let jacobian_is_qp_matrix = r == m && k == 0;
+        for j in (0..n).filter(|_| !jacobian_is_qp_matrix) {
             let src = &ws.jac.as_slice()[j * m..(j + 1) * m];
             let dst = &mut ws.a.as_mut_slice()[j * mq..j * mq + r];
-            if r == m {
-                // Every row kept (cube stacking keeps them all): one memcpy per column.
-                dst.copy_from_slice(src);
-                continue;
-            }
             for (d, &i) in dst.iter_mut().zip(&ws.qp_rows) {
                 *d = src[i];
             }
@@ -847,7 +845,11 @@ impl SqpSolver {
         let qp = QpProblem {
             hessian: Hessian::Factor(ws.f.as_view()),
             g: &ws.g_qp,
-            a: ws.a.rows(0, rows),
+            a: if jacobian_is_qp_matrix {
+                ws.jac.rows(0, m)
+            } else {
+                ws.a.rows(0, rows)
+            },
             l: &ws.l_qp[..rows],
             u: &ws.u_qp[..rows],
             zl: &ws.zl,

@@ -356,6 +356,13 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
     if n == 0 {
         return Err(NlError::Problem("the model has no variables".into()));
     }
+    if let Err(message) = opts.settings.check() {
+        // Options valid one by one but not together (rho_init above rho_max, say).
+        return Err(NlError::BadOption {
+            key: "rho_init/rho_min/rho_max".into(),
+            message,
+        });
+    }
     if opts.objno > model.objectives.len() {
         return Err(NlError::BadOption {
             key: "objno".into(),

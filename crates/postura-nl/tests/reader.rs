@@ -413,6 +413,17 @@ fn options_parse() {
     assert_eq!(o.outlev, 1);
     assert!(o.apply(&["nonsense=1"]).is_err());
     assert!(o.apply(&["tol=-1"]).is_err());
+    // Valid one by one, inconsistent together: reported before solving, naming the radii.
+    let model = read_nl_file(&fixtures().join("hs038.nl")).unwrap();
+    let mut o = NlOptions::default();
+    o.apply(&["rho_max=0.5"]).unwrap();
+    let err = solve_model(&model, &o)
+        .expect_err("rho_init above rho_max")
+        .to_string();
+    assert!(
+        err.contains("rho_max") && err.contains("rho_initial"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -74,7 +74,6 @@ impl CartesianProduct {
                 p.transport(self.sub_point(x, i), self.sub_tangent(z, i), col);
             }
             // Rows r of H: H[r, c] ← T H[r, c] for every column c.
-            let v = &mut v[..];
             for c in 0..n {
                 let hc = &mut h.as_mut_slice()[c * n + r.start..c * n + r.end];
                 v[..t].copy_from_slice(hc);

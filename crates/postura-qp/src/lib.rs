@@ -87,6 +87,16 @@ pub enum Hessian<'a> {
     Factor(DMatrixView<'a, f64>),
 }
 
+impl<'a> Hessian<'a> {
+    /// The matrix given, and whether it is a factor.
+    fn entries(&self) -> (DMatrixView<'a, f64>, bool) {
+        match *self {
+            Hessian::Matrix(h) => (h, false),
+            Hessian::Factor(f) => (f, true),
+        }
+    }
+}
+
 /// A QP `min ½ zᵀHz + gᵀz  s.t.  l ≤ A z ≤ u,  zl ≤ z ≤ zu` (paper eq. 18–19).
 #[derive(Clone, Copy, Debug)]
 pub struct QpProblem<'a> {
@@ -932,10 +942,7 @@ impl QpSolver {
         }
         let n = p.n();
         let m = p.m();
-        let h = match p.hessian {
-            Hessian::Matrix(h) => h,
-            Hessian::Factor(f) => f,
-        };
+        let (h, _) = p.hessian.entries();
         check_len("hessian rows", n, h.nrows())?;
         check_len("hessian columns", n, h.ncols())?;
         if m > 0 {
@@ -1002,10 +1009,7 @@ impl QpSolver {
     /// `j_initial` were computed from.
     #[inline(always)]
     fn same_hessian_as_cached(&self, p: &QpProblem<'_>) -> bool {
-        let (h, form) = match p.hessian {
-            Hessian::Matrix(h) => (h, false),
-            Hessian::Factor(f) => (f, true),
-        };
+        let (h, form) = p.hessian.entries();
         let n = p.n();
         if self.hessian_seen_form != Some(form) || self.hessian_seen.len() != n * n {
             return false;
@@ -1023,10 +1027,7 @@ impl QpSolver {
     /// Remembers the Hessian just factorized and the initial J.
     #[inline(always)]
     fn cache_hessian(&mut self, p: &QpProblem<'_>) {
-        let (h, form) = match p.hessian {
-            Hessian::Matrix(h) => (h, false),
-            Hessian::Factor(f) => (f, true),
-        };
+        let (h, form) = p.hessian.entries();
         let n = p.n();
         self.hessian_seen.resize(n * n, 0.0);
         for j in 0..n {

@@ -125,7 +125,8 @@ pub struct SqpSettings {
 impl SqpSettings {
     /// Checks the numeric settings: `Err` names the first invalid field and its value
     /// (tolerances, radii, scales and μ_min must be finite and positive, the filter margin
-    /// and the sufficient-decrease factor in [0, 1), ρ_min ≤ ρ_initial ≤ ρ_max). The QP's own settings are checked by the QP solver.
+    /// and the sufficient-decrease factor in [0, 1), ρ_min ≤ ρ_initial ≤ ρ_max). The QP's
+    /// own settings are checked by the QP solver.
     pub fn check(&self) -> Result<(), String> {
         for (name, v) in [
             ("primal_tolerance", self.primal_tolerance),

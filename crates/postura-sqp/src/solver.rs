@@ -151,20 +151,24 @@ impl SqpSolver {
 
     /// Solves the problem from its initial point, with zero initial multipliers.
     pub fn solve(&mut self, problem: &mut Problem) -> SolveResult {
-        if let Err(e) = self.settings.check() {
-            let mut r = self.failure_result(problem, Status::BadProblem);
-            r.message = e;
+        if let Some(r) = self.bad_settings(problem) {
             return r;
         }
         self.solve_impl(problem, None)
     }
 
+    /// The [`Status::BadProblem`] result naming the invalid setting, if any.
+    fn bad_settings(&self, problem: &Problem) -> Option<SolveResult> {
+        let e = self.settings.check().err()?;
+        let mut r = self.failure_result(problem, Status::BadProblem);
+        r.message = e;
+        Some(r)
+    }
+
     /// Solves the problem from its initial point with the given initial multipliers
     /// (one per constraint row), e.g. from a previous solve of a nearby problem.
     pub fn solve_with_multipliers(&mut self, problem: &mut Problem, lambda: &[f64]) -> SolveResult {
-        if let Err(e) = self.settings.check() {
-            let mut r = self.failure_result(problem, Status::BadProblem);
-            r.message = e;
+        if let Some(r) = self.bad_settings(problem) {
             return r;
         }
         if lambda.len() != problem.constraint_rows() {
@@ -836,7 +840,9 @@ impl SqpSolver {
                 .all(|(a, b)| a.to_bits() == b.to_bits());
         if !same {
             regularized_factor(&mut self.bk, &ws.h, mu_min, &mut ws.f);
-            ws.h_factored.copy_from(&ws.h);
+            ws.h_factored
+                .as_mut_slice()
+                .copy_from_slice(ws.h.as_slice());
             ws.h_factored_mu = Some(mu_min);
         }
         stats.regularization_time += t.elapsed();

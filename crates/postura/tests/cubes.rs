@@ -345,42 +345,26 @@ fn three_cubes_solve_in_both_formulations() {
 #[test]
 fn cli_rejects_bad_arguments() {
     let parse = |args: &[&str]| postura::cli::Cli::try_parse_from(args);
-    let e = parse(&[
-        "postura",
-        "bench",
-        "cubes",
-        "--instances",
-        "x.json",
-        "--formulation",
-        "curved",
-    ])
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("curved"), "{e}");
-    let e = parse(&[
-        "postura",
-        "bench",
-        "cubes",
-        "--instances",
-        "x.json",
-        "--hessian",
-        "dfp",
-    ])
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("dfp"), "{e}");
-    for bad in ["0", "-1", "nan", "inf", "x"] {
-        let e = parse(&[
+    // `postura bench cubes --instances x.json FLAG VALUE`: the error names the value.
+    let error_of = |flag: &str, value: &str| {
+        parse(&[
             "postura",
             "bench",
             "cubes",
             "--instances",
             "x.json",
-            "--initial-hessian-scale",
-            bad,
+            flag,
+            value,
         ])
         .unwrap_err()
-        .to_string();
+        .to_string()
+    };
+    let e = error_of("--formulation", "curved");
+    assert!(e.contains("curved"), "{e}");
+    let e = error_of("--hessian", "dfp");
+    assert!(e.contains("dfp"), "{e}");
+    for bad in ["0", "-1", "nan", "inf", "x"] {
+        let e = error_of("--initial-hessian-scale", bad);
         assert!(
             e.contains("--initial-hessian-scale") && e.contains(bad),
             "{e}"

@@ -16,7 +16,7 @@
 //! objective increases until no constraint is violated (optimal) or a violated constraint
 //! can be added with an unbounded dual step (infeasible).
 
-use crate::linalg::{axpy, dot, dot4, norm2, rotate, two_cols};
+use crate::linalg::{axpy, axpy4, dot, dot4, norm2, rotate, two_cols};
 
 /// One constraint of the working set: `sign · nᵀ z ≥ b` (with `b = sign · bound`).
 #[derive(Clone, Copy, Debug)]
@@ -311,13 +311,8 @@ impl Engine {
     fn primal_direction(&mut self) {
         let (n, q) = (self.n, self.act.len());
         self.s.iter_mut().for_each(|v| *v = 0.0);
-        for k in q..n {
-            let dk = self.d[k];
-            if dk != 0.0 {
-                let (s, col) = (&mut self.s, &self.j[k * n..(k + 1) * n]);
-                axpy(dk, col, s);
-            }
-        }
+        let d = &self.d;
+        add_columns(&self.j, n, (q..n).map(|k| (k, d[k])), &mut self.s);
     }
 
     /// `rr ← R⁻¹ d₁` (dual step direction).
@@ -428,13 +423,9 @@ impl Engine {
             self.y[i] = (self.act[i].b - s) / self.r[i * n + i];
         }
         self.z.iter_mut().for_each(|v| *v = 0.0);
-        for k in 0..n {
-            let coef = if k < q { self.y[k] } else { -self.c[k] };
-            if coef != 0.0 {
-                let (z, col) = (&mut self.z, &self.j[k * n..(k + 1) * n]);
-                axpy(coef, col, z);
-            }
-        }
+        let (y, c) = (&self.y, &self.c);
+        let coef = |k: usize| if k < q { y[k] } else { -c[k] };
+        add_columns(&self.j, n, (0..n).map(|k| (k, coef(k))), &mut self.z);
         for i in 0..q {
             self.d[i] = self.y[i] + self.c[i];
         }
@@ -678,5 +669,36 @@ impl Engine {
                 self.drop_at(k_drop);
             }
         }
+    }
+}
+
+/// `out += Σ coef · J[:, k]` over the `(k, coef)` terms with `coef ≠ 0`, in their order:
+/// four columns per pass over `out` (the same sums, in the same order, as one axpy per
+/// column, with a quarter of the loads and stores of `out`).
+#[inline(always)]
+fn add_columns(j: &[f64], n: usize, terms: impl Iterator<Item = (usize, f64)>, out: &mut [f64]) {
+    let col = |k: usize| &j[k * n..(k + 1) * n];
+    let mut group = [(0usize, 0.0f64); 4];
+    let mut g = 0;
+    for (k, a) in terms {
+        if a == 0.0 {
+            continue;
+        }
+        group[g] = (k, a);
+        g += 1;
+        if g == 4 {
+            let alpha = [group[0].1, group[1].1, group[2].1, group[3].1];
+            let cols = [
+                col(group[0].0),
+                col(group[1].0),
+                col(group[2].0),
+                col(group[3].0),
+            ];
+            axpy4(alpha, cols, out);
+            g = 0;
+        }
+    }
+    for &(k, a) in &group[..g] {
+        axpy(a, col(k), out);
     }
 }

@@ -82,6 +82,23 @@ pub(crate) fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     portable::axpy(alpha, x, y)
 }
 
+/// `y += a₀ x₀ + a₁ x₁ + a₂ x₂ + a₃ x₃`, accumulated in that order with one fused
+/// multiply-add each: bitwise the same as four [`axpy`] calls, with one load and one store
+/// of `y` instead of four. Each `xᵢ` must be at least as long as `y`.
+#[inline(always)]
+pub(crate) fn axpy4(alpha: [f64; 4], x: [&[f64]; 4], y: &mut [f64]) {
+    let n = y.len();
+    let x = [&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if avx2_fma() {
+            // SAFETY: the CPU supports AVX2 and FMA; every slice has length n.
+            return unsafe { x86::axpy4(alpha, x, y) };
+        }
+    }
+    portable::axpy4(alpha, x, y)
+}
+
 /// Applies a plane rotation to two slices (over their common length):
 /// `x ← c x + s y`, `y ← −s x + c y`.
 #[inline(always)]
@@ -129,6 +146,17 @@ mod portable {
     pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
         for (yi, xi) in y.iter_mut().zip(x) {
             *yi = madd(alpha, *xi, *yi);
+        }
+    }
+
+    #[inline(always)]
+    pub fn axpy4(alpha: [f64; 4], x: [&[f64]; 4], y: &mut [f64]) {
+        for (i, yi) in y.iter_mut().enumerate() {
+            let mut v = *yi;
+            for k in 0..4 {
+                v = madd(alpha[k], x[k][i], v);
+            }
+            *yi = v;
         }
     }
 
@@ -258,6 +286,37 @@ mod x86 {
         }
         while k < n {
             *py.add(k) = alpha.mul_add(*px.add(k), *py.add(k));
+            k += 1;
+        }
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn axpy4(alpha: [f64; 4], x: [&[f64]; 4], y: &mut [f64]) {
+        let n = y.len();
+        let py = y.as_mut_ptr();
+        let p = [x[0].as_ptr(), x[1].as_ptr(), x[2].as_ptr(), x[3].as_ptr()];
+        let va = [
+            _mm256_set1_pd(alpha[0]),
+            _mm256_set1_pd(alpha[1]),
+            _mm256_set1_pd(alpha[2]),
+            _mm256_set1_pd(alpha[3]),
+        ];
+        let mut k = 0;
+        while k + 4 <= n {
+            let mut v = _mm256_loadu_pd(py.add(k));
+            for j in 0..4 {
+                v = _mm256_fmadd_pd(va[j], _mm256_loadu_pd(p[j].add(k)), v);
+            }
+            _mm256_storeu_pd(py.add(k), v);
+            k += 4;
+        }
+        while k < n {
+            let mut v = *py.add(k);
+            for j in 0..4 {
+                v = alpha[j].mul_add(*p[j].add(k), v);
+            }
+            *py.add(k) = v;
             k += 1;
         }
     }
@@ -449,6 +508,17 @@ mod tests {
             let (mut y1, mut y2) = (c.clone(), c.clone());
             axpy(0.7, &a, &mut y1);
             portable::axpy(0.7, &a, &mut y2);
+            // axpy4 is bitwise four axpy calls in order, in both kernels.
+            let (mut q1, mut q2, mut q3) = (c.clone(), c.clone(), c.clone());
+            axpy4([0.7, -1.3, 0.0, 2.5], [&a, &b, &e, &a], &mut q1);
+            portable::axpy4([0.7, -1.3, 0.0, 2.5], [&a, &b, &e, &a], &mut q2);
+            for (al, x) in [(0.7, &a), (-1.3, &b), (0.0, &e), (2.5, &a)] {
+                axpy(al, x, &mut q3);
+            }
+            for i in 0..n {
+                assert_eq!(q1[i].to_bits(), q3[i].to_bits(), "n {n} i {i}");
+                assert!((q1[i] - q2[i]).abs() < 1e-14 * scale);
+            }
             let (mut x1, mut x2, mut z1, mut z2) = (a.clone(), a.clone(), b.clone(), b.clone());
             rotate(0.6, 0.8, &mut x1, &mut z1);
             portable::rotate(0.6, 0.8, &mut x2, &mut z2);

@@ -126,6 +126,31 @@ fn sparse_dot(col: &[u32], val: &[f64], x: &[f64]) -> f64 {
     t
 }
 
+/// [`sparse_dot`] against four vectors at once: for each, the same two accumulators in the
+/// same order (bitwise the same results), one pass over the non-zeros.
+#[inline(always)]
+fn sparse_dot4(col: &[u32], val: &[f64], x: [&[f64]; 4]) -> [f64; 4] {
+    let mut s = [[0.0f64; 2]; 4];
+    let cc = col.chunks_exact(2);
+    let vc = val.chunks_exact(2);
+    let (cr, vr) = (cc.remainder(), vc.remainder());
+    for (c, v) in cc.zip(vc) {
+        let (c0, c1) = (c[0] as usize, c[1] as usize);
+        for k in 0..4 {
+            s[k][0] += v[0] * x[k][c0];
+            s[k][1] += v[1] * x[k][c1];
+        }
+    }
+    let mut t = [0.0f64; 4];
+    for k in 0..4 {
+        t[k] = s[k][0] + s[k][1];
+        if let (Some(c), Some(v)) = (cr.first(), vr.first()) {
+            t[k] += v * x[k][*c as usize];
+        }
+    }
+    t
+}
+
 impl Rows<'_> {
     /// Index of row `i`'s dense part.
     #[inline(always)]
@@ -258,7 +283,21 @@ impl Engine {
             let extra = rows.extra.map(|(ix, cf)| (ix[idx] as usize, cf[idx]));
             if let Some(sp) = &rows.sparse {
                 let (cols, vals) = sp.row(rows.part(idx));
-                for k in 0..n {
+                // Four columns of J per pass over the row's non-zeros.
+                let mut k = 0;
+                while k + 4 <= n {
+                    let c = |i: usize| &self.j[(k + i) * n..(k + i + 1) * n];
+                    let xs = [c(0), c(1), c(2), c(3)];
+                    let mut v = sparse_dot4(cols, vals, xs);
+                    for (i, vi) in v.iter_mut().enumerate() {
+                        if let Some((e, cf)) = extra {
+                            *vi += cf * xs[i][e];
+                        }
+                        self.d[k + i] = sign * *vi;
+                    }
+                    k += 4;
+                }
+                for k in k..n {
                     let col = &self.j[k * n..(k + 1) * n];
                     let mut v = sparse_dot(cols, vals, col);
                     if let Some((e, cf)) = extra {

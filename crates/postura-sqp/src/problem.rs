@@ -478,6 +478,7 @@ impl ProblemBuilder {
             has_bounds,
             typical_step: typical,
             initial_curvature: curvature,
+            jacobian_finite: true,
         })
     }
 }
@@ -530,6 +531,9 @@ pub struct Problem {
     pub(crate) has_bounds: bool,
     pub(crate) typical_step: Vec<f64>,
     pub(crate) initial_curvature: Vec<f64>,
+    /// Whether every Jacobian block the last [`Problem::evaluate_all`] wrote is finite (the
+    /// rest of the matrix is zero): a check over the non-zeros instead of the whole matrix.
+    pub(crate) jacobian_finite: bool,
 }
 
 impl std::fmt::Debug for Problem {
@@ -714,6 +718,7 @@ impl Problem {
         // As one memset: nalgebra's `fill` walks the entries one by one (10% of a
         // cube-stacking solve at n = 7 went there).
         jac.as_mut_slice().fill(0.0);
+        let mut finite = true;
         for t in &mut self.constraints {
             t.function.evaluate(
                 Args::new(x, &t.repr_ranges),
@@ -732,8 +737,14 @@ impl Problem {
                     t.local_jac.columns(lc.start, lc.len()),
                     out,
                 );
+                let block = jac.view((t.rows.start, tr.start), (t.rows.len(), tr.len()));
+                for c in 0..block.ncols() {
+                    let col = block.column(c);
+                    finite &= col.as_slice().iter().fold(true, |a, v| a & v.is_finite());
+                }
             }
         }
+        self.jacobian_finite = finite;
         f
     }
 

@@ -1122,13 +1122,9 @@ fn non_finite_function(
     if let Some(r) = c.iter().position(|v| !v.is_finite()) {
         return problem.constraint_name_of_row(r).map(str::to_string);
     }
-    // One contiguous branch-free scan (it vectorizes, unlike an early-exit search);
-    // locate the row only when something is wrong.
-    let all_finite = jac
-        .as_slice()
-        .chunks(256)
-        .all(|b| b.iter().fold(true, |ok, v| ok & v.is_finite()));
-    if all_finite {
+    // `jac` comes from the last evaluation, which checked the blocks it wrote (the rest is
+    // zero); locate the row only when something is wrong.
+    if problem.jacobian_finite {
         return None;
     }
     if let Some(k) = jac.as_slice().iter().position(|v| !v.is_finite()) {

@@ -877,6 +877,30 @@ fn nan_at_the_initial_point_is_reported_by_name() {
     assert!(r.message.contains("log cost"), "{}", r.message);
 }
 
+/// A finite value with an infinite derivative (√x at 0): the Jacobian check (over the blocks
+/// the evaluation wrote) catches it and names the constraint.
+#[test]
+fn infinite_jacobian_entry_is_reported_by_name() {
+    let mut b = ProblemBuilder::new();
+    let x = b.add_variable("x", make::real(2), &[0.0, 1.0]).unwrap();
+    b.add_cost(
+        DualFn::new("cost", 1, |x| vec![x[1].clone() * x[1].clone()]),
+        &[x],
+    )
+    .unwrap();
+    b.add_constraint(
+        DualFn::new("root", 1, |x| vec![x[0].clone().sqrt()]),
+        &[x],
+        &[0.0],
+        &[2.0],
+    )
+    .unwrap();
+    let mut p = b.build().unwrap();
+    let r = SqpSolver::new(SqpSettings::default()).solve(&mut p);
+    assert_eq!(r.status, Status::NonFiniteFunction, "{}", r.message);
+    assert!(r.message.contains("root"), "{}", r.message);
+}
+
 #[test]
 fn invalid_settings_are_reported_by_name_without_solving() {
     let p = &hock_schittkowski()[6]; // hs71

@@ -22,6 +22,9 @@ struct RestorationSets {
     upper: Vec<usize>,
 }
 
+/// QPs that take every row without screening after a screening that kept them all.
+const SCREEN_SKIP: u32 = 7;
+
 /// What the QP is built for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum QpKind {
@@ -78,6 +81,11 @@ struct Workspace {
     row_hi: Vec<f64>,
     /// Problem rows kept in the current QP, in QP order.
     qp_rows: Vec<usize>,
+    /// QPs left before the row screening runs again: after a screening that kept every row
+    /// (cube stacking), the next few QPs take all rows without the O(m·n) screening pass.
+    /// Rows the screening would drop cannot become active in the box, so keeping them
+    /// changes no QP solution.
+    screen_countdown: u32,
     /// The warm start restricted to the kept rows.
     warm: ActiveSet,
     zl: Vec<f64>,
@@ -244,6 +252,7 @@ impl SqpSolver {
                 row_lo: vec![0.0; m],
                 row_hi: vec![0.0; m],
                 qp_rows: Vec::with_capacity(m),
+                screen_countdown: 0,
                 warm: ActiveSet::default(),
                 zl: vec![0.0; n],
                 zu: vec![0.0; n],
@@ -288,6 +297,7 @@ impl SqpSolver {
         ws.linear_rows = problem.linear_rows();
         ws.active = None;
         ws.active_rest = None;
+        ws.screen_countdown = 0;
         ws.diag = None;
     }
 
@@ -744,41 +754,24 @@ impl SqpSolver {
                 }
             }
         }
-        // Keep the rows that can become active within the box: the range of J_i z over
-        // the box, accumulated column by column (J is column-major).
-        // Centre/radius form, branch-free: J_i z ranges over c_i ± r_i with
-        // c_i = Σ_j J_ij (zl_j + zu_j)/2 and r_i = Σ_j |J_ij| (zu_j − zl_j)/2.
-        ws.row_lo.fill(0.0);
-        ws.row_hi.fill(0.0);
-        for j in 0..n {
-            let (mid, rad) = (0.5 * (ws.zl[j] + ws.zu[j]), 0.5 * (ws.zu[j] - ws.zl[j]));
-            let col = &ws.jac.as_slice()[j * m..(j + 1) * m];
-            for ((a, c), r) in col
-                .iter()
-                .zip(ws.row_lo.iter_mut())
-                .zip(ws.row_hi.iter_mut())
-            {
-                *c += a * mid;
-                *r += a.abs() * rad;
+        // Keep the rows that can become active within the box (`screen_rows`).
+        let finite_row = |l: f64, u: f64| !(l == f64::NEG_INFINITY && u == f64::INFINITY);
+        if ws.screen_countdown > 0 {
+            ws.screen_countdown -= 1;
+            ws.qp_rows.clear();
+            for i in 0..m {
+                if finite_row(ws.row_l[i], ws.row_u[i]) {
+                    ws.qp_rows.push(i);
+                }
             }
-        }
-        for i in 0..m {
-            let (c, r) = (ws.row_lo[i], ws.row_hi[i]);
-            ws.row_lo[i] = c - r;
-            ws.row_hi[i] = c + r;
-        }
-        ws.qp_rows.clear();
-        for i in 0..m {
-            let (l, u) = (ws.row_l[i], ws.row_u[i]);
-            if l == f64::NEG_INFINITY && u == f64::INFINITY {
-                continue;
+        } else {
+            Self::screen_rows(ws, m, n);
+            let finite = (0..m)
+                .filter(|&i| finite_row(ws.row_l[i], ws.row_u[i]))
+                .count();
+            if ws.qp_rows.len() == finite {
+                ws.screen_countdown = SCREEN_SKIP;
             }
-            let (lo_i, hi_i) = (ws.row_lo[i], ws.row_hi[i]);
-            let margin = 1e-9 * (1.0 + lo_i.abs().max(hi_i.abs()));
-            if l < lo_i - margin && u > hi_i + margin {
-                continue;
-            }
-            ws.qp_rows.push(i);
         }
         let r = ws.qp_rows.len();
         let mq = m + k;
@@ -1259,6 +1252,45 @@ impl SqpSolver {
     /// Δq = −(gᵀz + ½ zᵀH'z) of the last QP's model (H' = F Fᵀ) for the step in `ws.z`.
     fn predicted_reduction(&self) -> f64 {
         self.model_reduction(&self.ws.z)
+    }
+
+    /// Keeps in `ws.qp_rows` the rows that can become active within the box: the range of
+    /// J_i z over the box, accumulated column by column (J is column-major). Centre/radius
+    /// form, branch-free: J_i z ranges over c_i ± r_i with c_i = Σ_j J_ij (zl_j + zu_j)/2 and
+    /// r_i = Σ_j |J_ij| (zu_j − zl_j)/2.
+    fn screen_rows(ws: &mut Workspace, m: usize, n: usize) {
+        ws.row_lo.fill(0.0);
+        ws.row_hi.fill(0.0);
+        for j in 0..n {
+            let (mid, rad) = (0.5 * (ws.zl[j] + ws.zu[j]), 0.5 * (ws.zu[j] - ws.zl[j]));
+            let col = &ws.jac.as_slice()[j * m..(j + 1) * m];
+            for ((a, c), r) in col
+                .iter()
+                .zip(ws.row_lo.iter_mut())
+                .zip(ws.row_hi.iter_mut())
+            {
+                *c += a * mid;
+                *r += a.abs() * rad;
+            }
+        }
+        for i in 0..m {
+            let (c, r) = (ws.row_lo[i], ws.row_hi[i]);
+            ws.row_lo[i] = c - r;
+            ws.row_hi[i] = c + r;
+        }
+        ws.qp_rows.clear();
+        for i in 0..m {
+            let (l, u) = (ws.row_l[i], ws.row_u[i]);
+            if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                continue;
+            }
+            let (lo_i, hi_i) = (ws.row_lo[i], ws.row_hi[i]);
+            let margin = 1e-9 * (1.0 + lo_i.abs().max(hi_i.abs()));
+            if l < lo_i - margin && u > hi_i + margin {
+                continue;
+            }
+            ws.qp_rows.push(i);
+        }
     }
 
     /// Δq = −(gᵀz + ½ ‖Fᵀz‖²) of the last QP's model for a step z.

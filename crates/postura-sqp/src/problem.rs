@@ -672,6 +672,22 @@ impl Problem {
         jac: &mut DMatrix<f64>,
         cost_grads: Option<&mut DMatrix<f64>>,
     ) -> f64 {
+        self.evaluate_all_into(x, c, grad, jac, cost_grads, true)
+    }
+
+    /// [`Problem::evaluate_all`]; with `zero_jacobian == false` the entries of `jac` outside
+    /// the blocks the terms write are left as they are: for the solver's own buffers, zeroed
+    /// once per solve and written by this function only (and by block-diagonal transports,
+    /// which keep zero blocks zero), which saves a memset of m × n per evaluation.
+    pub(crate) fn evaluate_all_into(
+        &mut self,
+        x: &[f64],
+        c: &mut [f64],
+        grad: &mut [f64],
+        jac: &mut DMatrix<f64>,
+        cost_grads: Option<&mut DMatrix<f64>>,
+        zero_jacobian: bool,
+    ) -> f64 {
         let manifold = &self.manifold;
         let mut f = 0.0;
         grad.fill(0.0);
@@ -717,7 +733,9 @@ impl Problem {
         }
         // As one memset: nalgebra's `fill` walks the entries one by one (10% of a
         // cube-stacking solve at n = 7 went there).
-        jac.as_mut_slice().fill(0.0);
+        if zero_jacobian {
+            jac.as_mut_slice().fill(0.0);
+        }
         let mut finite = true;
         for t in &mut self.constraints {
             t.function.evaluate(

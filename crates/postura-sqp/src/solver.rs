@@ -345,12 +345,17 @@ impl SqpSolver {
         let mut f = {
             let t = Instant::now();
             let ws = &mut self.ws;
-            let fv = problem.evaluate_all(
+            // Both Jacobian buffers are zeroed once here; the evaluations then write their
+            // blocks only (`Problem::evaluate_all_into`).
+            ws.jac.as_mut_slice().fill(0.0);
+            ws.jac_trial.as_mut_slice().fill(0.0);
+            let fv = problem.evaluate_all_into(
                 &ws.x,
                 &mut ws.c,
                 &mut ws.g,
                 &mut ws.jac,
                 individual.then_some(&mut ws.cost_grads),
+                false,
             );
             stats.evaluations += 1;
             stats.evaluation_time += t.elapsed();
@@ -1341,12 +1346,13 @@ impl SqpSolver {
             }
         }
         let t = Instant::now();
-        let ft = problem.evaluate_all(
+        let ft = problem.evaluate_all_into(
             &ws.x_trial,
             &mut ws.c_trial,
             &mut ws.g_trial,
             &mut ws.jac_trial,
             individual.then_some(&mut ws.cost_grads_trial),
+            false,
         );
         stats.evaluations += 1;
         stats.evaluation_time += t.elapsed();

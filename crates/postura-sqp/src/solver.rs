@@ -838,9 +838,9 @@ impl SqpSolver {
                 .all(|(a, b)| a.to_bits() == b.to_bits());
         if !same {
             regularized_factor(&mut self.bk, &ws.h, mu_min, &mut ws.f);
-            ws.h_factored
-                .as_mut_slice()
-                .copy_from_slice(ws.h.as_slice());
+            // Keep the factored H by swapping buffers (`h` is fully rewritten by the next
+            // assembly).
+            std::mem::swap(&mut ws.h, &mut ws.h_factored);
             ws.h_factored_mu = Some(mu_min);
         }
         stats.regularization_time += t.elapsed();

@@ -508,7 +508,7 @@ mod tests {
             let (mut y1, mut y2) = (c.clone(), c.clone());
             axpy(0.7, &a, &mut y1);
             portable::axpy(0.7, &a, &mut y2);
-            // axpy4 is bitwise four axpy calls in order, in both kernels.
+            // axpy4 is bitwise four axpy calls in order; the portable kernel agrees to rounding.
             let (mut q1, mut q2, mut q3) = (c.clone(), c.clone(), c.clone());
             axpy4([0.7, -1.3, 0.0, 2.5], [&a, &b, &e, &a], &mut q1);
             portable::axpy4([0.7, -1.3, 0.0, 2.5], [&a, &b, &e, &a], &mut q2);

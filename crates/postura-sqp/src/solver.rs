@@ -770,10 +770,7 @@ impl SqpSolver {
                 }
             }
         } else {
-            Self::screen_rows(ws, m, n);
-            let finite = (0..m)
-                .filter(|&i| finite_row(ws.row_l[i], ws.row_u[i]))
-                .count();
+            let finite = Self::screen_rows(ws, m, n);
             if ws.qp_rows.len() == finite {
                 ws.screen_countdown = SCREEN_SKIP;
             }
@@ -1262,8 +1259,8 @@ impl SqpSolver {
     /// Keeps in `ws.qp_rows` the rows that can become active within the box: the range of
     /// J_i z over the box, accumulated column by column (J is column-major). Centre/radius
     /// form, branch-free: J_i z ranges over c_i ± r_i with c_i = Σ_j J_ij (zl_j + zu_j)/2 and
-    /// r_i = Σ_j |J_ij| (zu_j − zl_j)/2.
-    fn screen_rows(ws: &mut Workspace, m: usize, n: usize) {
+    /// r_i = Σ_j |J_ij| (zu_j − zl_j)/2. Returns the number of rows with a finite bound.
+    fn screen_rows(ws: &mut Workspace, m: usize, n: usize) -> usize {
         ws.row_lo.fill(0.0);
         ws.row_hi.fill(0.0);
         for j in 0..n {
@@ -1284,11 +1281,13 @@ impl SqpSolver {
             ws.row_hi[i] = c + r;
         }
         ws.qp_rows.clear();
+        let mut finite = 0;
         for i in 0..m {
             let (l, u) = (ws.row_l[i], ws.row_u[i]);
             if l == f64::NEG_INFINITY && u == f64::INFINITY {
                 continue;
             }
+            finite += 1;
             let (lo_i, hi_i) = (ws.row_lo[i], ws.row_hi[i]);
             let margin = 1e-9 * (1.0 + lo_i.abs().max(hi_i.abs()));
             if l < lo_i - margin && u > hi_i + margin {
@@ -1296,6 +1295,7 @@ impl SqpSolver {
             }
             ws.qp_rows.push(i);
         }
+        finite
     }
 
     /// Δq = −(gᵀz + ½ ‖Fᵀz‖²) of the last QP's model for a step z.

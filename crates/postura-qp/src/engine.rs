@@ -452,25 +452,33 @@ impl Engine {
         }
     }
 
-    /// Puts z and the multipliers at the minimum of the objective on the manifold of the
-    /// working set: `y₁ = R⁻ᵀ b`, `z = J₁ y₁ − J₂ c₂`, `u = R⁻¹ (y₁ + c₁)`.
+    /// The multipliers at the minimum of the objective on the manifold of the working set:
+    /// `y₁ = R⁻ᵀ b`, `u = R⁻¹ (y₁ + c₁)`, O(q²). While a warm start drops multipliers
+    /// only these are needed; [`Engine::compute_z`] gives the point once they are feasible.
     #[inline(always)]
-    fn compute_point(&mut self) {
+    fn compute_multipliers(&mut self) {
         let (n, q) = (self.n, self.act.len());
         for i in 0..q {
             let s = dot(&self.r[i * n..i * n + i], &self.y[..i]);
             self.y[i] = (self.act[i].b - s) / self.r[i * n + i];
         }
-        self.z.iter_mut().for_each(|v| *v = 0.0);
-        let (y, c) = (&self.y, &self.c);
-        let coef = |k: usize| if k < q { y[k] } else { -c[k] };
-        add_columns(&self.j, n, (0..n).map(|k| (k, coef(k))), &mut self.z);
         for i in 0..q {
             self.d[i] = self.y[i] + self.c[i];
         }
         self.dual_direction();
         self.mult.clear();
         self.mult.extend_from_slice(&self.rr[..q]);
+    }
+
+    /// The point at that minimum, `z = J₁ y₁ − J₂ c₂` (O(n²)), from the `y₁` of the last
+    /// [`Engine::compute_multipliers`].
+    #[inline(always)]
+    fn compute_z(&mut self) {
+        let (n, q) = (self.n, self.act.len());
+        self.z.iter_mut().for_each(|v| *v = 0.0);
+        let (y, c) = (&self.y, &self.c);
+        let coef = |k: usize| if k < q { y[k] } else { -c[k] };
+        add_columns(&self.j, n, (0..n).map(|k| (k, coef(k))), &mut self.z);
     }
 
     /// Tries to append a constraint to the factorization without moving z (warm start and
@@ -612,9 +620,10 @@ impl Engine {
         for a in initial {
             self.try_add_factor(data, *a, tol);
         }
-        self.compute_point();
+        self.compute_multipliers();
         // Restore dual feasibility of a warm start: drop the most negative inequality
-        // multiplier and move to the minimum on the smaller manifold, until none is left.
+        // multiplier and move to the minimum on the smaller manifold, until none is left
+        // (only the multipliers are needed on the way; z is computed at the end).
         loop {
             let mut worst = -tol.dual;
             let mut k_drop = usize::MAX;
@@ -628,9 +637,10 @@ impl Engine {
                 break;
             }
             self.drop_at(k_drop);
-            self.compute_point();
+            self.compute_multipliers();
             self.iterations += 1;
         }
+        self.compute_z();
         for (k, a) in self.act.iter().enumerate() {
             if !a.eq && self.mult[k] < 0.0 {
                 self.mult[k] = 0.0;

@@ -102,12 +102,13 @@ pub(crate) fn quasi_newton_update(
     let UpdateScratch { hs, r } = scratch;
     hs.resize(n, 0.0);
     r.resize(n, 0.0);
-    for i in 0..n {
-        let mut acc = 0.0;
-        for j in 0..n {
-            acc += h[(i, j)] * s[j];
+    // H s column by column (column-major storage); each entry sums over j in the same
+    // order as a row-wise dot product would.
+    hs.iter_mut().for_each(|v| *v = 0.0);
+    for (col, &sj) in h.as_slice().chunks_exact(n).zip(s) {
+        for (acc, &hij) in hs.iter_mut().zip(col) {
+            *acc += hij * sj;
         }
-        hs[i] = acc;
     }
     let ss: f64 = s.iter().map(|v| v * v).sum();
     if ss == 0.0 || !ss.is_finite() {
@@ -128,10 +129,10 @@ pub(crate) fn quasi_newton_update(
             if ws.abs() < 1e-8 * (ss * ww).sqrt() || ww == 0.0 {
                 return false;
             }
-            for j in 0..n {
+            for (j, col) in h.as_mut_slice().chunks_exact_mut(n).enumerate() {
                 let wj = y[j] - hs[j];
-                for i in 0..n {
-                    h[(i, j)] += (y[i] - hs[i]) * wj / ws;
+                for ((hij, &yi), &hsi) in col.iter_mut().zip(y).zip(hs.iter()) {
+                    *hij += (yi - hsi) * wj / ws;
                 }
             }
             true
@@ -141,9 +142,9 @@ pub(crate) fn quasi_newton_update(
             if shs <= tiny {
                 // No curvature along s yet (e.g. an individual Hessian starting at 0).
                 if sy > tiny {
-                    for j in 0..n {
-                        for i in 0..n {
-                            h[(i, j)] += y[i] * y[j] / sy;
+                    for (col, &yj) in h.as_mut_slice().chunks_exact_mut(n).zip(y) {
+                        for (hij, &yi) in col.iter_mut().zip(y) {
+                            *hij += yi * yj / sy;
                         }
                     }
                     return true;
@@ -168,9 +169,10 @@ pub(crate) fn quasi_newton_update(
                 HessianUpdate::SelfScaledBfgs => (sr / shs).min(1.0),
                 _ => 1.0,
             };
-            for j in 0..n {
-                for i in 0..n {
-                    h[(i, j)] = tau * (h[(i, j)] - hs[i] * hs[j] / shs) + r[i] * r[j] / sr;
+            for (j, col) in h.as_mut_slice().chunks_exact_mut(n).enumerate() {
+                let (hsj, rj) = (hs[j], r[j]);
+                for ((hij, &hsi), &ri) in col.iter_mut().zip(hs.iter()).zip(r.iter()) {
+                    *hij = tau * (*hij - hsi * hsj / shs) + ri * rj / sr;
                 }
             }
             true

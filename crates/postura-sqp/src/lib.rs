@@ -42,6 +42,7 @@
 mod bunch_kaufman;
 mod check;
 mod error;
+mod fallback;
 mod filter;
 mod hessian;
 mod linear;
@@ -53,6 +54,7 @@ mod solver;
 pub use bunch_kaufman::{regularized_factor, BunchKaufman};
 pub use check::{check_function_derivatives, DerivativeReport};
 pub use error::ProblemError;
+pub use fallback::FallbackSolver;
 pub use filter::Filter;
 pub use linear::LinearFunction;
 pub use problem::{

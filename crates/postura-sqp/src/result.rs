@@ -176,4 +176,7 @@ pub struct SolveResult {
     pub log: Vec<IterationRecord>,
     /// Counters and timers.
     pub stats: SolveStats,
+    /// Statuses of the attempts that failed before this result, in order: empty for a
+    /// single solve; filled by [`crate::FallbackSolver`].
+    pub failed_attempts: Vec<Status>,
 }

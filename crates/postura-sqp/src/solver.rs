@@ -205,6 +205,7 @@ impl SqpSolver {
             kkt: KktResiduals::default(),
             log: Vec::new(),
             stats: SolveStats::default(),
+            failed_attempts: Vec::new(),
         }
     }
 
@@ -680,6 +681,7 @@ impl SqpSolver {
             kkt,
             log,
             stats,
+            failed_attempts: Vec::new(),
         }
     }
 

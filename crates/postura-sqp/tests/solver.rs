@@ -981,3 +981,78 @@ fn main_and_restoration_regularization_floors_are_separate_settings() {
         }
     }
 }
+
+/// A fallback solver returns the first converged attempt, from the same initial point,
+/// with counters over every attempt; when all fail, the best point among them; an invalid
+/// settings stops it at once.
+#[test]
+fn fallback_solver_retries_from_the_initial_point_and_sums_its_attempts() {
+    let p = &hock_schittkowski()[6]; // hs71
+    let mut problem = build_hs(p);
+    let x0 = problem.initial_point().to_vec();
+    let starved = SqpSettings {
+        max_iterations: 1,
+        ..SqpSettings::default()
+    };
+    let full = SqpSettings::default();
+    assert!(FallbackSolver::new(Vec::new()).is_err());
+
+    // The same two solves run one by one.
+    let first = SqpSolver::new(starved.clone()).solve(&mut problem);
+    assert_eq!(first.status, Status::MaxIterations);
+    let second = SqpSolver::new(full.clone()).solve(&mut problem);
+    assert!(second.status.is_converged(), "{}", second.message);
+
+    let mut fb = FallbackSolver::new(vec![starved.clone(), full.clone()]).unwrap();
+    assert_eq!(fb.len(), 2);
+    let r = fb.solve(&mut problem);
+    assert!(r.status.is_converged(), "{}", r.message);
+    assert_eq!(r.failed_attempts, vec![Status::MaxIterations]);
+    // The retry started from the initial point, not from where the first attempt stopped.
+    assert_eq!(r.x, second.x);
+    assert_eq!(r.iterations, first.iterations + second.iterations);
+    assert_eq!(
+        r.stats.qp_solves,
+        first.stats.qp_solves + second.stats.qp_solves
+    );
+    assert!((r.cost - p.optimum).abs() < 1e-6 * (1.0 + p.optimum.abs()));
+    assert_eq!(problem.initial_point(), &x0[..]);
+
+    // A converged primary never runs the fallback.
+    let mut fb = FallbackSolver::new(vec![full.clone(), starved.clone()]).unwrap();
+    let r = fb.solve(&mut problem);
+    assert!(r.status.is_converged() && r.failed_attempts.is_empty());
+    assert_eq!(r.iterations, second.iterations);
+
+    // Every attempt fails: the result with the smallest violation comes back.
+    let two = SqpSettings {
+        max_iterations: 2,
+        ..SqpSettings::default()
+    };
+    let r2 = SqpSolver::new(two.clone()).solve(&mut problem);
+    let mut fb = FallbackSolver::new(vec![starved.clone(), two]).unwrap();
+    let r = fb.solve(&mut problem);
+    assert_eq!(r.failed_attempts.len(), 2);
+    let best = if r2.max_violation < first.max_violation
+        || (r2.max_violation == first.max_violation && r2.cost < first.cost)
+    {
+        &r2
+    } else {
+        &first
+    };
+    assert_eq!(r.x, best.x);
+    assert_eq!(r.status, best.status);
+    assert_eq!(r.iterations, first.iterations + r2.iterations);
+
+    // Invalid settings: BadProblem at once, the next settings are not tried.
+    let bad = SqpSettings {
+        mu_min: -1.0,
+        ..SqpSettings::default()
+    };
+    let mut fb = FallbackSolver::new(vec![bad, full]).unwrap();
+    let r = fb.solve(&mut problem);
+    assert_eq!(r.status, Status::BadProblem);
+    assert!(r.message.contains("mu_min"), "{}", r.message);
+    assert!(r.failed_attempts.is_empty());
+    assert_eq!(r.iterations, 0);
+}

@@ -46,9 +46,11 @@
 //! (m², rad²), so that `d(q0ⁿ) = n²·d(q0)`.
 //!
 //! # Hessian options
-//! [`HessianOption`]: a quasi-Newton update (BFGS, self-scaled BFGS, SR1) used in both
+//! [`HessianVariant`]: a quasi-Newton update (BFGS, self-scaled BFGS, SR1) used in both
 //! phases, with grouped updates in the main phase and grouped or individual updates in
-//! restoration — the six variants of the paper.
+//! restoration — the six variants of the paper. A [`HessianOption`] is one variant or a
+//! fallback chain of them (`bfgs-self-scaled>sr1:individual`): a failed solve is solved
+//! again from the same starting point with the next variant.
 
 use crate::posture::{
     ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem, PostureSpec,
@@ -57,7 +59,7 @@ use crate::posture::{
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_robot::{load_robot, CollisionModel, CollisionOptions, Data, Model, RootKind};
-use postura_sqp::{HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
+use postura_sqp::{FallbackSolver, HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -633,49 +635,59 @@ impl BenchOptions {
     }
 }
 
-/// A Hessian option of Fig. 9: the update formula (both phases; grouped in the main
-/// phase) and the restoration mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct HessianOption {
+/// A Hessian variant of Fig. 9: the update formula (both phases; grouped in the main
+/// phase) and the restoration mode; optionally another trust-region radius.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HessianVariant {
     /// Quasi-Newton update, main phase and restoration.
     pub update: HessianUpdate,
     /// Grouped or individual updates in restoration.
     pub restoration_mode: HessianMode,
+    /// Initial and maximum trust-region radius (typical steps) instead of the posture
+    /// generator's (label suffix `@rho=V`).
+    pub trust_region: Option<f64>,
 }
 
-impl Default for HessianOption {
+impl Eq for HessianVariant {}
+
+impl Default for HessianVariant {
     fn default() -> Self {
         Self {
             update: HessianUpdate::default(),
             restoration_mode: HessianMode::Grouped,
+            trust_region: None,
         }
     }
 }
 
-impl HessianOption {
-    /// The six options: each update, grouped and individual in restoration.
-    pub fn all() -> Vec<HessianOption> {
-        let mut out = Vec::new();
-        for update in HessianUpdate::ALL {
-            for restoration_mode in [HessianMode::Grouped, HessianMode::Individual] {
-                out.push(HessianOption {
-                    update,
-                    restoration_mode,
-                });
-            }
-        }
-        out
-    }
-    /// `bfgs`, `bfgs:individual`, ...
+impl HessianVariant {
+    /// `bfgs`, `bfgs:individual`, `sr1@rho=1000`, ...
     pub fn label(&self) -> String {
-        match self.restoration_mode {
+        let mut l = match self.restoration_mode {
             HessianMode::Grouped => self.update.as_str().to_string(),
             HessianMode::Individual => format!("{}:individual", self.update.as_str()),
+        };
+        if let Some(r) = self.trust_region {
+            l.push_str(&format!("@rho={r}"));
         }
+        l
     }
-    /// Parses one label (`UPDATE[:grouped|:individual]`).
-    pub fn parse(s: &str) -> Result<HessianOption, String> {
+    /// Parses one label (`UPDATE[:grouped|:individual][@rho=V]`).
+    pub fn parse(s: &str) -> Result<HessianVariant, String> {
         let s = s.trim();
+        let (s, trust_region) = match s.split_once('@') {
+            None => (s, None),
+            Some((s, m)) => {
+                let v = m
+                    .strip_prefix("rho=")
+                    .and_then(|v| v.parse::<f64>().ok())
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .ok_or_else(|| {
+                        format!("unknown modifier '@{m}' (@rho=V with V a positive radius)")
+                    })?;
+                (s, Some(v))
+            }
+        };
         let (u, m) = match s.split_once(':') {
             Some((u, m)) => (u, m),
             None => (s, "grouped"),
@@ -684,26 +696,13 @@ impl HessianOption {
             .ok_or_else(|| format!("unknown Hessian update '{u}' (bfgs, bfgs-self-scaled, sr1)"))?;
         let restoration_mode = HessianMode::parse(m)
             .ok_or_else(|| format!("unknown restoration mode '{m}' (grouped, individual)"))?;
-        Ok(HessianOption {
+        Ok(HessianVariant {
             update,
             restoration_mode,
+            trust_region,
         })
     }
-    /// Parses a comma-separated list of labels, or `all`.
-    pub fn parse_list(s: &str) -> Result<Vec<HessianOption>, String> {
-        if s.trim() == "all" {
-            return Ok(Self::all());
-        }
-        let mut out: Vec<HessianOption> = Vec::new();
-        for p in s.split(',') {
-            let h = Self::parse(p)?;
-            if !out.contains(&h) {
-                out.push(h);
-            }
-        }
-        Ok(out)
-    }
-    /// Solver settings: the defaults with this option, no per-iteration log.
+    /// Solver settings: the posture generator's defaults with this variant, no log.
     pub fn settings(&self, max_iterations: Option<usize>) -> SqpSettings {
         let mut s = SqpSettings {
             hessian_update: self.update,
@@ -716,7 +715,98 @@ impl HessianOption {
         if let Some(m) = max_iterations {
             s.max_iterations = m;
         }
+        if let Some(r) = self.trust_region {
+            s.rho_initial = r;
+            s.rho_max = r;
+        }
         s
+    }
+}
+
+/// A Hessian option of the benchmark: one variant (the paper's six), or a chain
+/// `A>B>…` of variants where a failed solve is solved again from the same starting point
+/// with the next one ([`postura_sqp::FallbackSolver`]); the time, iterations and status
+/// of a chained solve cover every attempt made.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct HessianOption {
+    /// The variant tried first.
+    pub primary: HessianVariant,
+    /// The variants tried next, in order, while the solves fail.
+    pub fallbacks: Vec<HessianVariant>,
+}
+
+impl From<HessianVariant> for HessianOption {
+    fn from(primary: HessianVariant) -> Self {
+        Self {
+            primary,
+            fallbacks: Vec::new(),
+        }
+    }
+}
+
+impl HessianOption {
+    /// The six single variants: each update, grouped and individual in restoration.
+    pub fn all() -> Vec<HessianOption> {
+        let mut out = Vec::new();
+        for update in HessianUpdate::ALL {
+            for restoration_mode in [HessianMode::Grouped, HessianMode::Individual] {
+                out.push(
+                    HessianVariant {
+                        update,
+                        restoration_mode,
+                        trust_region: None,
+                    }
+                    .into(),
+                );
+            }
+        }
+        out
+    }
+    /// `bfgs`, `bfgs:individual`, `bfgs-self-scaled>sr1:individual`, ...
+    pub fn label(&self) -> String {
+        let mut l = self.primary.label();
+        for f in &self.fallbacks {
+            l.push('>');
+            l.push_str(&f.label());
+        }
+        l
+    }
+    /// Parses one label: variants (`UPDATE[:grouped|:individual]`) joined by `>`.
+    pub fn parse(s: &str) -> Result<HessianOption, String> {
+        let mut parts = s.split('>');
+        let primary = HessianVariant::parse(parts.next().unwrap_or(""))?;
+        let fallbacks = parts
+            .map(HessianVariant::parse)
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(HessianOption { primary, fallbacks })
+    }
+    /// Parses a comma-separated list of labels; `all` stands for the six single variants.
+    pub fn parse_list(s: &str) -> Result<Vec<HessianOption>, String> {
+        let mut out: Vec<HessianOption> = Vec::new();
+        for p in s.split(',') {
+            let items = if p.trim() == "all" {
+                Self::all()
+            } else {
+                vec![Self::parse(p)?]
+            };
+            for h in items {
+                if !out.contains(&h) {
+                    out.push(h);
+                }
+            }
+        }
+        Ok(out)
+    }
+    /// Settings of the primary variant.
+    pub fn settings(&self, max_iterations: Option<usize>) -> SqpSettings {
+        self.primary.settings(max_iterations)
+    }
+    /// Settings of every attempt, the primary first.
+    pub fn attempt_settings(&self, max_iterations: Option<usize>) -> Vec<SqpSettings> {
+        std::iter::once(&self.primary)
+            .chain(&self.fallbacks)
+            .map(|v| v.settings(max_iterations))
+            .collect()
     }
 }
 
@@ -804,6 +894,8 @@ pub fn problem_spec(
         tasks: Vec::new(),
         costs,
         settings,
+        // The benchmark runs its own chains (`HessianOption`).
+        fallbacks: Vec::new(),
     })
 }
 
@@ -963,6 +1055,10 @@ pub fn initial_distance(model: &Model, a: &[f64], b: &[f64]) -> f64 {
     d
 }
 
+fn one() -> usize {
+    1
+}
+
 /// One solve of the benchmark.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SolveRecord {
@@ -984,6 +1080,10 @@ pub struct SolveRecord {
     pub iterations: usize,
     /// Of which in restoration.
     pub restoration_iterations: usize,
+    /// Solves run: 1, or more when a fallback chain retried (iterations and times cover
+    /// them all).
+    #[serde(default = "one")]
+    pub attempts: usize,
     /// Wall time of the solve (s).
     pub time_s: f64,
     /// Of which in the QP solver (s).
@@ -1013,9 +1113,11 @@ pub fn run_problem(
     let mut x = x_default;
     for h in hessians {
         let trace = opts.trace == Some(index);
-        let mut settings = h.settings(opts.max_iterations);
-        settings.record_log = trace;
-        let mut solver = SqpSolver::new(settings);
+        let mut attempts = h.attempt_settings(opts.max_iterations);
+        for a in &mut attempts {
+            a.record_log = trace;
+        }
+        let mut solver = FallbackSolver::new(attempts).map_err(|e| invalid("hessian", e))?;
         for &f in fractions {
             let q = start_configuration(&robot.model, &p.q_star, &p.q0, f);
             x[..n].copy_from_slice(&q);
@@ -1026,7 +1128,7 @@ pub fn run_problem(
                     candidate: p.candidate,
                     source,
                 })?;
-            let (sol, r) = problem.solve_with(&mut solver);
+            let (sol, r) = problem.solve_with_fallback(&mut solver);
             if trace {
                 eprintln!(
                     "trace: {} contacts, problem {index}, Hessian {}, fraction {f}",
@@ -1048,6 +1150,7 @@ pub fn run_problem(
                 converged: r.status.is_converged(),
                 iterations: r.iterations,
                 restoration_iterations: r.restoration_iterations,
+                attempts: 1 + r.failed_attempts.len() - usize::from(!r.status.is_converged()),
                 time_s: sol.solve_time_s,
                 qp_time_s: r.stats.qp_time.as_secs_f64(),
                 evaluation_time_s: r.stats.evaluation_time.as_secs_f64(),
@@ -1122,6 +1225,10 @@ pub struct BenchSummary {
     pub hessian_update: String,
     /// Restoration mode.
     pub restoration_hessian_mode: String,
+    /// Fallback variants of a chained option, in order (empty for a single variant).
+    pub fallbacks: Vec<String>,
+    /// Converged solves that needed a fallback attempt.
+    pub rescued: usize,
     /// Problems solved.
     pub problems: usize,
     /// Converged solves.
@@ -1211,8 +1318,10 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
             contacts,
             fraction: f64::from_bits(fb),
             hessian: hessian.clone(),
-            hessian_update: h.update.as_str().to_string(),
-            restoration_hessian_mode: h.restoration_mode.as_str().to_string(),
+            hessian_update: h.primary.update.as_str().to_string(),
+            restoration_hessian_mode: h.primary.restoration_mode.as_str().to_string(),
+            fallbacks: h.fallbacks.iter().map(|v| v.label()).collect(),
+            rescued: rs.iter().filter(|r| r.converged && r.attempts > 1).count(),
             problems: rs.len(),
             successes: ok.len(),
             success_rate: if rs.is_empty() {

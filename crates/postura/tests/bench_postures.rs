@@ -110,6 +110,33 @@ fn hessian_options_parse() {
     assert_eq!(l[1].label(), "sr1:individual");
     assert!(HessianOption::parse("newton").is_err());
     assert!(HessianOption::parse("bfgs:both").is_err());
+    // Fallback chains and trust-region radii.
+    let c =
+        HessianOption::parse("bfgs-self-scaled>bfgs-self-scaled@rho=1000>sr1:individual").unwrap();
+    assert_eq!(c.primary.update.as_str(), "bfgs-self-scaled");
+    assert_eq!(c.fallbacks.len(), 2);
+    assert_eq!(c.fallbacks[0].trust_region, Some(1000.0));
+    assert_eq!(c.fallbacks[1].restoration_mode.as_str(), "individual");
+    assert_eq!(HessianOption::parse(&c.label()).unwrap(), c);
+    let settings = c.attempt_settings(Some(50));
+    assert_eq!(settings.len(), 3);
+    assert_eq!(
+        (settings[1].rho_initial, settings[1].rho_max),
+        (1000.0, 1000.0)
+    );
+    assert_eq!(settings[0].rho_max, c.settings(None).rho_max);
+    assert!(settings.iter().all(|s| s.max_iterations == 50));
+    let l = HessianOption::parse_list("all,bfgs>sr1").unwrap();
+    assert_eq!(l.len(), 7);
+    for bad in [
+        "bfgs@rho=0",
+        "bfgs@rho=x",
+        "bfgs@radius=2",
+        "bfgs>",
+        "bfgs>newton",
+    ] {
+        assert!(HessianOption::parse(bad).is_err(), "{bad}");
+    }
 }
 
 #[test]
@@ -389,4 +416,49 @@ fn resumed_restoration_is_exercised_and_still_converges() {
         assert!(r.restoration_iterations > 0, "resume = {resume}");
         assert_eq!(resumed(&r.log), resume, "resume = {resume}");
     }
+}
+
+#[test]
+fn fallback_chains_rerun_only_failed_solves_and_count_every_attempt() {
+    let robot = humanoid();
+    let o = opts(21);
+    let (problems, _) = generate_problems(&robot, &o, 2, 2, &|_| {}).unwrap();
+    let fractions = [1.0];
+    let h = |s: &str| HessianOption::parse(s).unwrap();
+    let options = [h("bfgs"), h("bfgs@rho=1000"), h("bfgs>bfgs@rho=1000")];
+    // Full iteration budget: the chain equals its primary wherever the primary converges.
+    let records = run_problems(&robot, &o, &problems, &fractions, &options, &|| {}).unwrap();
+    assert_eq!(records.len(), 2 * 3);
+    for p in records.chunks(3) {
+        let (single, chain) = (&p[0], &p[2]);
+        assert_eq!(chain.hessian, "bfgs>bfgs@rho=1000");
+        if single.converged {
+            assert_eq!(chain.attempts, 1);
+            assert_eq!(chain.iterations, single.iterations);
+            assert_eq!(chain.status, single.status);
+        } else {
+            assert_eq!(chain.attempts, 2);
+            assert_eq!(chain.converged, p[1].converged);
+        }
+    }
+    // A starved budget: every primary fails, the chain runs both and sums them.
+    let starved = BenchOptions {
+        max_iterations: Some(2),
+        ..o.clone()
+    };
+    let records = run_problems(&robot, &starved, &problems, &fractions, &options, &|| {}).unwrap();
+    for p in records.chunks(3) {
+        assert!(!p[0].converged, "{}", p[0].status);
+        let chain = &p[2];
+        assert_eq!(chain.attempts, 2);
+        assert_eq!(chain.iterations, p[0].iterations + p[1].iterations);
+        assert_eq!(chain.converged, p[1].converged);
+    }
+    let s = summarize(&info(&starved), &records);
+    let chain = s
+        .iter()
+        .find(|x| x.hessian == "bfgs>bfgs@rho=1000")
+        .unwrap();
+    assert_eq!(chain.fallbacks, vec!["bfgs@rho=1000".to_string()]);
+    assert_eq!(chain.rescued, chain.successes);
 }

@@ -373,3 +373,110 @@ fn builder_rejects_bad_references() {
         "{e}"
     );
 }
+
+#[test]
+fn scenario_fallbacks_default_to_the_wide_trust_region_retry_and_can_be_set() {
+    use postura::posture::{posture_fallback_settings, POSTURE_RETRY_RHO};
+    let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
+    let opts = ScenarioOptions::default();
+    // Absent: one retry, the primary settings with the wide trust region.
+    let text = format!("[solver]\nhessian_update = \"sr1\"\n{base}");
+    let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
+    assert_eq!(spec.fallbacks.len(), 1);
+    let f = &spec.fallbacks[0];
+    assert_eq!(
+        (f.rho_initial, f.rho_max),
+        (POSTURE_RETRY_RHO, POSTURE_RETRY_RHO)
+    );
+    assert_eq!(f.hessian_update, spec.settings.hessian_update);
+    assert_eq!(
+        posture_fallback_settings(&spec.settings)[0].rho_max,
+        POSTURE_RETRY_RHO
+    );
+    // An empty list solves once.
+    let text = format!("[solver]\nfallback = []\n{base}");
+    assert!(parse_scenario(&text, "s.toml", &opts)
+        .unwrap()
+        .fallbacks
+        .is_empty());
+    // Tables: each starts from [solver] and overrides its own keys.
+    let text = format!(
+        "[solver]\nmax_iterations = 7\n\n[[solver.fallback]]\nhessian_update = \"sr1\"\n\n[[solver.fallback]]\nrho_max = 8.0\nrestoration_hessian_mode = \"individual\"\n\n{base}"
+    );
+    let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
+    assert_eq!(spec.fallbacks.len(), 2);
+    assert_eq!(spec.fallbacks[0].hessian_update.as_str(), "sr1");
+    assert_eq!(spec.fallbacks[0].max_iterations, 7);
+    assert_eq!(spec.fallbacks[1].rho_max, 8.0);
+    assert_eq!(
+        spec.fallbacks[1].restoration_hessian_mode.as_str(),
+        "individual"
+    );
+    assert_eq!(
+        spec.fallbacks[1].hessian_update,
+        spec.settings.hessian_update
+    );
+    // Errors name the fallback.
+    let e = error_of(&format!(
+        "[solver]\n[[solver.fallback]]\nrho_max = -1.0\n\n{base}"
+    ));
+    assert!(e.contains("solver.fallback[0].rho_max"), "{e}");
+    let e = error_of(&format!(
+        "[solver]\n[[solver.fallback]]\nhessian_update = \"newton\"\n\n{base}"
+    ));
+    assert!(e.contains("solver.fallback[0].hessian_update"), "{e}");
+    let e = error_of(&format!(
+        "[solver]\n[[solver.fallback]]\nrho_initial = 9.0\n\n{base}"
+    ));
+    assert!(
+        e.contains("solver.fallback[0]") && e.contains("rho_initial <= rho_max"),
+        "{e}"
+    );
+    let e = error_of(&format!(
+        "[solver]\n[[solver.fallback]]\n[[solver.fallback.fallback]]\nrho_max = 8.0\n\n{base}"
+    ));
+    assert!(e.contains("solver.fallback[0].fallback"), "{e}");
+}
+
+#[test]
+fn a_failed_posture_solve_falls_back_and_reports_the_failed_attempt() {
+    // The built-in scenario with a starved primary (one iteration) and a full fallback.
+    let head = "[solver]\nhessian_update = \"bfgs\"\n";
+    assert!(DEFAULT_SCENARIO.contains(head));
+    let text = DEFAULT_SCENARIO.replacen(
+        head,
+        "[solver]\nhessian_update = \"bfgs\"\nmax_iterations = 1\n\n[[solver.fallback]]\nmax_iterations = 300\n",
+        1,
+    );
+    let opts = ScenarioOptions::default();
+    let once = parse_scenario(
+        &DEFAULT_SCENARIO.replacen("[solver]\n", "[solver]\nfallback = []\n", 1),
+        "d.toml",
+        &opts,
+    )
+    .unwrap();
+    let reference = once.build().unwrap().solve();
+    assert!(reference.status.is_converged(), "{}", reference.summary());
+    assert!(reference.failed_attempts.is_empty());
+
+    let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
+    assert_eq!(spec.settings.max_iterations, 1);
+    assert_eq!(spec.fallbacks.len(), 1);
+    let sol = spec.build().unwrap().solve();
+    assert!(sol.status.is_converged(), "{}", sol.summary());
+    assert_eq!(sol.failed_attempts.len(), 1);
+    assert!(sol.iterations > reference.iterations);
+    // The fallback started from the scenario's initial posture: same solution as a
+    // single full solve.
+    assert_eq!(
+        sol.robots[0].configuration,
+        reference.robots[0].configuration
+    );
+    let json = sol.to_json();
+    assert_eq!(json["failed_attempts"].as_array().unwrap().len(), 1);
+    assert!(
+        sol.summary().contains("attempts that failed"),
+        "{}",
+        sol.summary()
+    );
+}

@@ -38,8 +38,11 @@ pub struct BenchPosturesArgs {
     /// Fractions n of the starting points q0ⁿ = n·q0 + (1 − n)·q*.
     #[arg(long, value_delimiter = ',', default_value = "1.0,0.8,0.6,0.4,0.2")]
     pub fractions: Vec<f64>,
-    /// Hessian options: comma-separated UPDATE[:individual] (bfgs, bfgs-self-scaled,
-    /// sr1; `:individual` for individual updates in restoration), or `all` (the six).
+    /// Hessian options, comma-separated: UPDATE[:individual][@rho=V] (bfgs,
+    /// bfgs-self-scaled, sr1; `:individual` for individual updates in restoration; `@rho=V`
+    /// for a trust-region radius of V typical steps), `all` (the six), or a fallback chain
+    /// A>B>… (a failed solve is solved again from the same start with the next; e.g. the
+    /// posture generator's default `bfgs-self-scaled>bfgs-self-scaled@rho=1000`).
     #[arg(long, default_value = "bfgs", value_parser = parse_hessians)]
     pub hessian: HessianList,
     /// Blend the random configurations halfway with the reference posture.

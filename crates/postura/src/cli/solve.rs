@@ -7,7 +7,7 @@
 use crate::posture::{
     load_scenario, parse_scenario, PostureSpec, ScenarioOptions, DEFAULT_SCENARIO,
 };
-use postura_sqp::{HessianMode, HessianUpdate, SqpSolver};
+use postura_sqp::{HessianMode, HessianUpdate};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -59,11 +59,14 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         Ok(s) => s,
         Err(e) => return bad_input(e),
     };
+    // Command-line overrides apply to the primary settings and to every fallback.
     if let Some(h) = &args.hessian {
         match HessianUpdate::parse(h) {
             Some(u) => {
-                spec.settings.hessian_update = u;
-                spec.settings.restoration_hessian_update = u;
+                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                    s.hessian_update = u;
+                    s.restoration_hessian_update = u;
+                }
             }
             None => {
                 return bad_input(format!(
@@ -74,7 +77,11 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(h) = &args.hessian_mode {
         match HessianMode::parse(h) {
-            Some(m) => spec.settings.hessian_mode = m,
+            Some(m) => {
+                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                    s.hessian_mode = m;
+                }
+            }
             None => {
                 return bad_input(format!(
                     "--hessian-mode: unknown mode '{h}' (grouped, individual)"
@@ -83,10 +90,12 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(n) = args.max_iterations {
-        spec.settings.max_iterations = n;
+        for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+            s.max_iterations = n;
+        }
     }
     let repeats = args.repeats.max(1);
-    let mut solver = SqpSolver::new(spec.settings.clone());
+    let mut solver = None;
     let mut times = Vec::with_capacity(repeats);
     let mut last = None;
     for _ in 0..repeats {
@@ -94,7 +103,8 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
             Ok(p) => p,
             Err(e) => return bad_input(e),
         };
-        let (sol, raw) = problem.solve_with(&mut solver);
+        let solver = solver.get_or_insert_with(|| problem.fallback_solver());
+        let (sol, raw) = problem.solve_with_fallback(solver);
         times.push(sol.solve_time_s);
         last = Some((sol, raw));
     }

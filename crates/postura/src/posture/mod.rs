@@ -34,6 +34,31 @@ pub use scenario::{
 /// in restoration too loses up to 10 points with individual updates.
 pub const POSTURE_MU_MIN: f64 = 3e-5;
 
+/// Trust-region radius (initial and maximum, in typical steps: no practical limit) of the
+/// posture generator's retry ([`posture_fallback_settings`]).
+pub const POSTURE_RETRY_RHO: f64 = 1e3;
+
+/// The posture generator's default fallback ([`PostureSpec::fallbacks`]): when a solve
+/// fails, solve again from the same starting posture with the same settings but a trust
+/// region of [`POSTURE_RETRY_RHO`] typical steps, i.e. without its limit on the first steps.
+///
+/// Why: nearly all the posture generator's failures from far starting postures are
+/// restoration stalls at a local minimum of the constraint violation (Table I), where the
+/// trust region's path led; restarting from the stall point rescues none, restarting with
+/// another Hessian variant some, restarting with long steps most. Measured on G1 (4 contacts,
+/// n = 1.0, half-sitting blend, self-scaled BFGS, 100 problems per seed): seeds 1–6 93.2% →
+/// 98.7%, held-out seeds 7–12 95.2% → 98.8%, with the same median time (the retry runs only
+/// on failures). A radius of 16 or 32 rescued about as many.
+pub fn posture_fallback_settings(
+    primary: &postura_sqp::SqpSettings,
+) -> Vec<postura_sqp::SqpSettings> {
+    vec![postura_sqp::SqpSettings {
+        rho_initial: POSTURE_RETRY_RHO,
+        rho_max: POSTURE_RETRY_RHO,
+        ..primary.clone()
+    }]
+}
+
 /// The SQP settings the posture generator starts from (scenarios and `bench postures`): the
 /// solver's defaults with
 /// - μ_min = [`POSTURE_MU_MIN`] in the main phase (see there);

@@ -15,7 +15,8 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use postura_manifold::make;
 use postura_robot::{CollisionModel, CollisionOptions, Model, WorldShape};
 use postura_sqp::{
-    Function, Problem, ProblemBuilder, SolveResult, SqpSettings, SqpSolver, Status, VariableId,
+    FallbackSolver, Function, Problem, ProblemBuilder, SolveResult, SqpSettings, SqpSolver, Status,
+    VariableId,
 };
 use std::sync::Arc;
 use std::time::Instant;
@@ -290,6 +291,10 @@ pub struct PostureSpec {
     pub costs: Vec<CostSpec>,
     /// Solver settings.
     pub settings: SqpSettings,
+    /// Settings tried in turn, from the same initial point, when a solve with `settings`
+    /// fails ([`postura_sqp::FallbackSolver`]); scenarios default to
+    /// [`super::posture_fallback_settings`], an empty list solves once.
+    pub fallbacks: Vec<SqpSettings>,
 }
 
 /// Variables of one robot in the problem.
@@ -380,6 +385,9 @@ pub struct PostureSolution {
     pub cost: f64,
     /// Name of the most violated constraint block when not converged.
     pub worst_constraint: Option<String>,
+    /// Statuses of the failed attempts when fallback settings were tried, in order (empty
+    /// when the first solve converged).
+    pub failed_attempts: Vec<Status>,
 }
 
 fn quat_wxyz(r: &Matrix3<f64>) -> [f64; 4] {
@@ -1059,15 +1067,37 @@ impl PostureProblem {
         &mut self.problem
     }
 
-    /// Solves with the spec's settings.
+    /// Solves with the spec's settings, then its fallbacks while the solves fail.
     pub fn solve(&mut self) -> PostureSolution {
-        let mut solver = SqpSolver::new(self.spec.settings.clone());
-        self.solve_with(&mut solver).0
+        let mut solver = self.fallback_solver();
+        self.solve_with_fallback(&mut solver).0
+    }
+
+    /// A solver for the spec's settings followed by its fallbacks (reuse it across solves
+    /// to keep its workspaces).
+    pub fn fallback_solver(&self) -> FallbackSolver {
+        let attempts = std::iter::once(&self.spec.settings)
+            .chain(&self.spec.fallbacks)
+            .cloned()
+            .collect();
+        FallbackSolver::new(attempts).expect("the primary settings are always there")
     }
 
     /// Solves with a given solver (reuse it across solves to keep its workspaces) and
     /// returns the solution and the raw solver result.
     pub fn solve_with(&mut self, solver: &mut SqpSolver) -> (PostureSolution, SolveResult) {
+        let t0 = Instant::now();
+        let r = solver.solve(&mut self.problem);
+        let time = t0.elapsed().as_secs_f64();
+        (self.read_solution(&r, time), r)
+    }
+
+    /// Solves with a fallback solver (settings tried in turn from the same initial point
+    /// while the solves fail); the time and the counters cover every attempt.
+    pub fn solve_with_fallback(
+        &mut self,
+        solver: &mut FallbackSolver,
+    ) -> (PostureSolution, SolveResult) {
         let t0 = Instant::now();
         let r = solver.solve(&mut self.problem);
         let time = t0.elapsed().as_secs_f64();
@@ -1200,6 +1230,7 @@ impl PostureProblem {
             max_constraint_violation: r.max_violation,
             cost: r.cost,
             worst_constraint: worst,
+            failed_attempts: r.failed_attempts.clone(),
         }
     }
 }
@@ -1258,6 +1289,7 @@ impl PostureSolution {
             "message": self.message,
             "iterations": self.iterations,
             "solve_time_s": self.solve_time_s,
+            "failed_attempts": self.failed_attempts.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
             "gravity_world": self.gravity.as_slice(),
             "robots": robots,
             "contacts": contacts,
@@ -1279,6 +1311,14 @@ impl PostureSolution {
             self.max_constraint_violation,
             self.cost
         );
+        if !self.failed_attempts.is_empty() {
+            let list: Vec<&str> = self.failed_attempts.iter().map(|s| s.as_str()).collect();
+            let _ = writeln!(
+                s,
+                "  attempts that failed (settings, then fallbacks): {} (iterations and time cover every attempt)",
+                list.join(", ")
+            );
+        }
         if !self.status.is_converged() {
             let _ = writeln!(s, "  {}", self.message);
             if let Some(w) = &self.worst_constraint {

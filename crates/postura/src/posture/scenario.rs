@@ -16,6 +16,11 @@
 //! # elastic_regularization (of the QP's infeasibility diagnosis), mu_min,
 //! # restoration_mu_min (Bunch–Kaufman regularization floors, main phase / restoration)
 //!
+//! [[solver.fallback]]              # tried in turn, from the same start, when a solve fails;
+//! rho_initial = 1000               # each starts from [solver] and overrides the same keys.
+//! rho_max = 1000                   # Absent: this one retry (posture_fallback_settings);
+//!                                  # `fallback = []` in [solver] solves once.
+//!
 //! [[robot]]
 //! name = "humanoid"
 //! urdf = "builtin:humanoid"        # or a path relative to the robots root
@@ -119,6 +124,8 @@ struct SolverToml {
     elastic_regularization: Option<f64>,
     mu_min: Option<f64>,
     restoration_mu_min: Option<f64>,
+    /// `[[solver.fallback]]` tables; absent: the posture generator's default retry.
+    fallback: Option<Vec<SolverToml>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -336,8 +343,33 @@ pub fn parse_scenario(
             message: e.message().to_string(),
         }
     })?;
+    let settings = solver_settings(
+        &ctx,
+        &doc.solver,
+        super::posture_solver_settings(),
+        "solver",
+    )?;
+    let fallbacks = match &doc.solver.fallback {
+        None => super::posture_fallback_settings(&settings),
+        Some(list) => {
+            let mut out = Vec::with_capacity(list.len());
+            for (k, f) in list.iter().enumerate() {
+                let name = format!("solver.fallback[{k}]");
+                if f.fallback.is_some() {
+                    return ctx.err(
+                        0,
+                        format!("{name}.fallback"),
+                        "a fallback cannot have fallbacks",
+                    );
+                }
+                out.push(solver_settings(&ctx, f, settings.clone(), &name)?);
+            }
+            out
+        }
+    };
     let mut spec = PostureSpec {
-        settings: solver_settings(&ctx, &doc.solver)?,
+        settings,
+        fallbacks,
         ..PostureSpec::default()
     };
     if doc.robot.is_empty() {
@@ -1171,8 +1203,15 @@ pub fn parse_scenario(
     Ok(spec)
 }
 
-fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, ScenarioError> {
-    let mut out = super::posture_solver_settings();
+/// `base` with the overrides of `s` (`section` names it in errors: `solver`,
+/// `solver.fallback[k]`).
+fn solver_settings(
+    ctx: &Ctx<'_>,
+    s: &SolverToml,
+    base: SqpSettings,
+    section: &str,
+) -> Result<SqpSettings, ScenarioError> {
+    let mut out = base;
     if let Some(v) = s.max_iterations {
         out.max_iterations = v;
     }
@@ -1209,7 +1248,7 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
             if !(v.is_finite() && v > 0.0) {
                 return ctx.err(
                     0,
-                    format!("solver.{name}"),
+                    format!("{section}.{name}"),
                     format!("must be positive, got {v}"),
                 );
             }
@@ -1234,7 +1273,7 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
                 || {
                     ctx.err(
                         s.span().start,
-                        format!("solver.{name}"),
+                        format!("{section}.{name}"),
                         format!(
                             "unknown update '{}' (bfgs, bfgs-self-scaled, sr1)",
                             s.get_ref()
@@ -1261,7 +1300,7 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
                 || {
                     ctx.err(
                         s.span().start,
-                        format!("solver.{name}"),
+                        format!("{section}.{name}"),
                         format!("unknown mode '{}' (grouped, individual)", s.get_ref()),
                     )
                 },
@@ -1277,7 +1316,7 @@ fn solver_settings(ctx: &Ctx<'_>, s: &SolverToml) -> Result<SqpSettings, Scenari
         &mut out.restoration_hessian_mode,
     )?;
     if let Err(e) = out.check() {
-        return ctx.err(0, "solver", e);
+        return ctx.err(0, section, e);
     }
     Ok(out)
 }

@@ -67,20 +67,8 @@ impl CartesianProduct {
             scratch.clear();
             scratch.resize(t * t + t * n, 0.0);
             let (tm, v) = scratch.split_at_mut(t * t);
-            // Column k of the block: the transport of e_k.
-            for k in 0..t {
-                let col = &mut tm[k * t..(k + 1) * t];
-                col[k] = 1.0;
-                p.transport(self.sub_point(x, i), self.sub_tangent(z, i), col);
-            }
-            // Rows r of H: H[r, c] ← T H[r, c] for every column c.
-            for c in 0..n {
-                let hc = &mut h.as_mut_slice()[c * n + r.start..c * n + r.end];
-                v[..t].copy_from_slice(hc);
-                for (a, out) in hc.iter_mut().enumerate() {
-                    *out = (0..t).map(|b| tm[b * t + a] * v[b]).sum();
-                }
-            }
+            self.transport_block(i, x, z, tm);
+            transport_block_rows(tm, r.clone(), h, v);
             // Columns r of H: H[:, r] ← H[:, r] Tᵀ, i.e. new column a = Σ_b T[a, b] old column
             // b. The t columns are contiguous (column-major): copy them, then combine them
             // whole, which vectorizes (an entry-by-entry walk over the rows did not).
@@ -96,6 +84,65 @@ impl CartesianProduct {
                     }
                 }
             }
+        }
+    }
+
+    /// A ← T A for the transport T along z (block-diagonal, one block per factor): the
+    /// rows of each factor whose transport is not the identity are combined by its t × t
+    /// block, formed once. With isometric transports (T⁻¹ = Tᵀ), a factor J of H⁻¹
+    /// (J Jᵀ = H⁻¹) becomes T J, a factor of (T H Tᵀ)⁻¹. `scratch` is resized as needed.
+    pub fn transport_rows_blockwise(
+        &self,
+        x: &[f64],
+        z: &[f64],
+        a: &mut nalgebra::DMatrix<f64>,
+        scratch: &mut Vec<f64>,
+    ) {
+        debug_assert_eq!(a.nrows(), self.tangent_size());
+        // Every block first (t × t each, packed), then one pass over the columns of A.
+        scratch.clear();
+        let mut tmax = 0;
+        for (i, p) in self.parts.iter().enumerate() {
+            if !p.transport_is_identity() {
+                let t = p.tangent_size();
+                let at = scratch.len();
+                scratch.resize(at + t * t, 0.0);
+                self.transport_block(i, x, z, &mut scratch[at..]);
+                tmax = tmax.max(t);
+            }
+        }
+        let packed = scratch.len();
+        scratch.resize(packed + tmax, 0.0);
+        let (blocks, v) = scratch.split_at_mut(packed);
+        let n = a.nrows();
+        for col in a.as_mut_slice().chunks_exact_mut(n) {
+            let mut at = 0;
+            for (i, p) in self.parts.iter().enumerate() {
+                if p.transport_is_identity() {
+                    continue;
+                }
+                let r = self.tangent_range(i);
+                let t = r.len();
+                let tm = &blocks[at..at + t * t];
+                at += t * t;
+                let ac = &mut col[r];
+                v[..t].copy_from_slice(ac);
+                for (k, out) in ac.iter_mut().enumerate() {
+                    *out = (0..t).map(|b| tm[b * t + k] * v[b]).sum();
+                }
+            }
+        }
+    }
+
+    /// The t × t block of factor `i`'s transport along z into `tm` (column-major, zeroed
+    /// on entry): column k is the transport of e_k.
+    fn transport_block(&self, i: usize, x: &[f64], z: &[f64], tm: &mut [f64]) {
+        let p = &self.parts[i];
+        let t = p.tangent_size();
+        for k in 0..t {
+            let col = &mut tm[k * t..(k + 1) * t];
+            col[k] = 1.0;
+            p.transport(self.sub_point(x, i), self.sub_tangent(z, i), col);
         }
     }
 
@@ -306,5 +353,23 @@ impl Manifold for CartesianProduct {
                 })?;
         }
         Ok(())
+    }
+}
+
+/// Rows `r` of `a` ← T · rows `r`, for every column (T: t × t column-major in `tm`, `v`
+/// scratch of length ≥ t).
+fn transport_block_rows(
+    tm: &[f64],
+    r: std::ops::Range<usize>,
+    a: &mut nalgebra::DMatrix<f64>,
+    v: &mut [f64],
+) {
+    let (n, t) = (a.nrows(), r.len());
+    for c in 0..a.ncols() {
+        let ac = &mut a.as_mut_slice()[c * n + r.start..c * n + r.end];
+        v[..t].copy_from_slice(ac);
+        for (k, out) in ac.iter_mut().enumerate() {
+            *out = (0..t).map(|b| tm[b * t + k] * v[b]).sum();
+        }
     }
 }

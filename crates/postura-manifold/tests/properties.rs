@@ -204,6 +204,35 @@ proptest! {
     }
 
     #[test]
+    fn row_transport_of_an_inverse_factor_gives_the_transported_inverse(seed in any::<u64>()) {
+        // J Jᵀ = H⁻¹ and isometric transports: (T J)(T J)ᵀ = (T H Tᵀ)⁻¹.
+        use make::*;
+        let p = CartesianProduct::new(vec![
+            s2(),
+            real(2),
+            pose(),
+            product(vec![s2(), real(1), so3()]),
+            s2(),
+        ]);
+        let (x, z) = sample(&p, seed, 1.0);
+        let n = p.tangent_size();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xfac7);
+        use rand::Rng;
+        let j = DMatrix::from_fn(n, n, |r, c| {
+            rng.gen_range(-0.3..0.3) + if r == c { 2.0 } else { 0.0 }
+        });
+        let h = (&j * j.transpose()).try_inverse().unwrap();
+        let mut th = h.clone();
+        let mut scratch = Vec::new();
+        p.transport_matrix_blockwise(&x, &z, &mut th, &mut scratch);
+        let mut tj = j.clone();
+        p.transport_rows_blockwise(&x, &z, &mut tj, &mut scratch);
+        let back = (&tj * tj.transpose()) * &th;
+        prop_assert!((back - DMatrix::identity(n, n)).abs().max() < 1e-9);
+        prop_assert!((&tj - &j).abs().max() > 1e-6, "the transport moved nothing");
+    }
+
+    #[test]
     fn log_inverts_retraction_in_validity_box(seed in any::<u64>()) {
         for m in manifolds() {
             let (x, z) = sample(&*m, seed, 0.999);

@@ -85,14 +85,28 @@ pub enum Hessian<'a> {
     /// triangular). It is reduced to a triangular factor by a Householder QR of Fᵀ, so H is
     /// never formed.
     Factor(DMatrixView<'a, f64>),
+    /// H itself (symmetric positive definite) and a factor of its inverse, `J Jᵀ = H⁻¹`
+    /// (any invertible n × n matrix), which the dual method starts from as it is: nothing
+    /// is factorized. For a caller that keeps J up to date, e.g. through product-form
+    /// quasi-Newton updates. H gives the objective value and the scale of the
+    /// infeasibility diagnosis; its symmetry and J being a factor of its inverse are not
+    /// checked (both are O(n²)–O(n³) and the caller maintains them).
+    InverseFactor {
+        /// H, n × n.
+        h: DMatrixView<'a, f64>,
+        /// J with J Jᵀ = H⁻¹, n × n.
+        j: DMatrixView<'a, f64>,
+    },
 }
 
 impl<'a> Hessian<'a> {
-    /// The matrix given, and whether it is a factor.
-    fn entries(&self) -> (DMatrixView<'a, f64>, bool) {
+    /// The matrix that is factorized, and whether it is a factor (`None` for
+    /// [`Hessian::InverseFactor`], where nothing is).
+    fn entries(&self) -> Option<(DMatrixView<'a, f64>, bool)> {
         match *self {
-            Hessian::Matrix(h) => (h, false),
-            Hessian::Factor(f) => (f, true),
+            Hessian::Matrix(h) => Some((h, false)),
+            Hessian::Factor(f) => Some((f, true)),
+            Hessian::InverseFactor { .. } => None,
         }
     }
 }
@@ -380,7 +394,7 @@ impl QpProblem<'_> {
         check_len("bound multipliers", n, mu.len())?;
         let mut grad: Vec<f64> = self.g.to_vec();
         match self.hessian {
-            Hessian::Matrix(h) => {
+            Hessian::Matrix(h) | Hessian::InverseFactor { h, .. } => {
                 for j in 0..n {
                     for i in 0..n {
                         grad[i] += h[(i, j)] * z[j];
@@ -692,7 +706,11 @@ impl QpSolver {
         let (n, m) = (problem.n(), problem.m());
         self.store_rows(problem)?;
         self.engine.prepare(n, m);
-        if self.same_hessian_as_cached(problem) {
+        if let Hessian::InverseFactor { j, .. } = problem.hessian {
+            for c in 0..n {
+                self.engine.j[c * n..(c + 1) * n].copy_from_slice(j.column(c).as_slice());
+            }
+        } else if self.same_hessian_as_cached(problem) {
             self.engine.j.copy_from_slice(&self.j_initial);
         } else {
             self.hessian_seen_form = None;
@@ -804,7 +822,10 @@ impl QpSolver {
                 self.diagnose(problem)?;
             }
         }
-        let obj = objective(&self.ufac, problem.g, &self.solution.z, &mut self.tmp);
+        let obj = match problem.hessian {
+            Hessian::InverseFactor { h, .. } => objective_from_h(h, problem.g, &self.solution.z),
+            _ => objective(&self.ufac, problem.g, &self.solution.z, &mut self.tmp),
+        };
         self.solution.objective = obj;
         Ok(())
     }
@@ -942,9 +963,26 @@ impl QpSolver {
         }
         let n = p.n();
         let m = p.m();
-        let (h, _) = p.hessian.entries();
-        check_len("hessian rows", n, h.nrows())?;
-        check_len("hessian columns", n, h.ncols())?;
+        // The matrices given, with their names in errors.
+        let given: [Option<(&'static str, DMatrixView<'_, f64>)>; 2] = match p.hessian {
+            Hessian::Matrix(h) => [Some(("hessian", h)), None],
+            Hessian::Factor(f) => [Some(("hessian factor", f)), None],
+            Hessian::InverseFactor { h, j } => {
+                [Some(("hessian", h)), Some(("inverse hessian factor", j))]
+            }
+        };
+        for (k, (_, h)) in given.iter().flatten().enumerate() {
+            let (rows, cols) = if k == 0 {
+                ("hessian rows", "hessian columns")
+            } else {
+                (
+                    "inverse hessian factor rows",
+                    "inverse hessian factor columns",
+                )
+            };
+            check_len(rows, n, h.nrows())?;
+            check_len(cols, n, h.ncols())?;
+        }
         if m > 0 {
             check_len("constraint matrix columns", n, p.a.ncols())?;
         }
@@ -956,24 +994,24 @@ impl QpSolver {
             check_len("warm start rows", m, w.rows.len())?;
             check_len("warm start bounds", n, w.bounds.len())?;
         }
-        let hname = match p.hessian {
-            Hessian::Matrix(_) => "hessian",
-            Hessian::Factor(_) => "hessian factor",
-        };
-        for j in 0..n {
-            let col = h.column(j);
-            let col = col.as_slice();
-            // Branch-free scan of the column (it vectorizes); the offending entry is located
-            // only on failure.
-            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
-                let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                return Err(QpError::NotFiniteEntry {
-                    what: hname,
-                    row: i,
-                    col: j,
-                });
+        for &(hname, h) in given.iter().flatten() {
+            for j in 0..n {
+                let col = h.column(j);
+                let col = col.as_slice();
+                // Branch-free scan of the column (it vectorizes); the offending entry is
+                // located only on failure.
+                if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
+                    let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                    return Err(QpError::NotFiniteEntry {
+                        what: hname,
+                        row: i,
+                        col: j,
+                    });
+                }
             }
         }
+        // Only a matrix to be factorized is checked for symmetry (its upper triangle is
+        // what counts); with an inverse factor H serves only zᵀHz and its diagonal.
         if let Hessian::Matrix(h) = p.hessian {
             let hmax = h.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             let tol = s.symmetry_tolerance * hmax;
@@ -1009,7 +1047,9 @@ impl QpSolver {
     /// `j_initial` were computed from.
     #[inline(always)]
     fn same_hessian_as_cached(&self, p: &QpProblem<'_>) -> bool {
-        let (h, form) = p.hessian.entries();
+        let Some((h, form)) = p.hessian.entries() else {
+            return false;
+        };
         let n = p.n();
         if self.hessian_seen_form != Some(form) || self.hessian_seen.len() != n * n {
             return false;
@@ -1027,7 +1067,9 @@ impl QpSolver {
     /// Remembers the Hessian just factorized and the initial J.
     #[inline(always)]
     fn cache_hessian(&mut self, p: &QpProblem<'_>) {
-        let (h, form) = p.hessian.entries();
+        let Some((h, form)) = p.hessian.entries() else {
+            return;
+        };
         let n = p.n();
         self.hessian_seen.resize(n * n, 0.0);
         for j in 0..n {
@@ -1092,6 +1134,8 @@ impl QpSolver {
                     }
                 })
             }
+            // Nothing to factorize: J is given (see `solve_impl`).
+            Hessian::InverseFactor { .. } => Ok(()),
         }
     }
 
@@ -1233,7 +1277,10 @@ impl QpSolver {
         // J of the elastic Hessian blockdiag(ρ H / h, ρ I): blockdiag(√(h/ρ) J, I/√ρ), where
         // J (any factor with J Jᵀ = H⁻¹) is the main phase's current one.
         let rho = self.settings.elastic_regularization;
-        let trace: f64 = self.ufac.iter().map(|v| v * v).sum();
+        let trace: f64 = match p.hessian {
+            Hessian::InverseFactor { h, .. } => (0..n).map(|i| h[(i, i)]).sum(),
+            _ => self.ufac.iter().map(|v| v * v).sum(),
+        };
         let h = if n > 0 && trace > 0.0 {
             trace / n as f64
         } else {
@@ -1477,6 +1524,15 @@ fn invert_upper_into(u: &[f64], n: usize, j: &mut [f64]) {
 
 /// `½ ‖U z‖² + gᵀ z`.
 #[inline(always)]
+fn objective_from_h(h: DMatrixView<'_, f64>, g: &[f64], z: &[f64]) -> f64 {
+    let mut zhz = 0.0;
+    for (j, zj) in z.iter().enumerate() {
+        zhz += zj * linalg::dot(h.column(j).as_slice(), z);
+    }
+    0.5 * zhz + linalg::dot(g, z)
+}
+
+/// `½ zᵀ H z + gᵀ z` with `H = Uᵀ U`.
 fn objective(u: &[f64], g: &[f64], z: &[f64], tmp: &mut Vec<f64>) -> f64 {
     let n = z.len();
     tmp.clear();

@@ -145,6 +145,104 @@ fn factor_input_gives_same_solution() {
     }
 }
 
+#[test]
+fn inverse_factor_input_gives_the_same_solutions_and_diagnoses() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let qr = |rng: &mut ChaCha8Rng, n: usize| {
+        DMatrix::from_fn(n, n, |_, _| rng.gen_range(-1.0..1.0))
+            .qr()
+            .q()
+    };
+    // Feasible problems, dense and sparse, with J = L⁻ᵀ and with J = L⁻ᵀ Q (any factor).
+    let mut cases = vec![
+        random_qp(&mut rng, 12, 20, 1),
+        random_sparse_qp(&mut rng, 15, 30, 3),
+    ];
+    // An infeasible one: rows 0 and 2 cannot be met within the bounds.
+    cases.push(OwnedQp {
+        h: DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]),
+        g: vec![0.3, -0.2],
+        a: DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, -1.0]),
+        l: vec![2.0, -INF, -INF, -10.0],
+        u: vec![INF, 5.0, -3.0, 10.0],
+        zl: vec![-1.0; 2],
+        zu: vec![1.0; 2],
+    });
+    for (c, qp) in cases.iter().enumerate() {
+        let reference = solve(qp);
+        let n = qp.n();
+        let l = qp.h.clone().cholesky().expect("spd").l();
+        let lit = l.transpose().try_inverse().expect("invertible");
+        for j in [lit.clone(), &lit * qr(&mut rng, n)] {
+            let mut p = qp.problem();
+            p.hessian = Hessian::InverseFactor {
+                h: qp.h.as_view(),
+                j: j.as_view(),
+            };
+            let mut s = QpSolver::new(QpSettings::default());
+            let sol = s.solve(&p, None).unwrap();
+            assert_eq!(sol.status, reference.status, "case {c}");
+            let dz = sol
+                .z
+                .iter()
+                .zip(&reference.z)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            assert!(dz < 1e-9, "case {c}: dz = {dz:e}");
+            let tol = 1e-9 * (1.0 + reference.objective.abs());
+            assert!(
+                (sol.objective - reference.objective).abs() < tol,
+                "case {c}"
+            );
+            assert_eq!(sol.active_set, reference.active_set, "case {c}");
+            match (&sol.infeasibility, &reference.infeasibility) {
+                (Some(a), Some(b)) => {
+                    assert_eq!((&a.lower, &a.upper), (&b.lower, &b.upper), "case {c}");
+                }
+                (None, None) => {}
+                _ => panic!("case {c}: diagnosis differs"),
+            }
+        }
+    }
+    // Errors name the inverse factor.
+    let qp = &cases[0];
+    let mut bad = DMatrix::<f64>::identity(12, 12);
+    bad[(3, 4)] = f64::NAN;
+    let mut p = qp.problem();
+    p.hessian = Hessian::InverseFactor {
+        h: qp.h.as_view(),
+        j: bad.as_view(),
+    };
+    let mut s = QpSolver::new(QpSettings::default());
+    let err = s.solve(&p, None).map(|_| ()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            QpError::NotFiniteEntry {
+                what: "inverse hessian factor",
+                row: 3,
+                col: 4
+            }
+        ),
+        "{err:?}"
+    );
+    let small = DMatrix::<f64>::identity(11, 11);
+    p.hessian = Hessian::InverseFactor {
+        h: qp.h.as_view(),
+        j: small.as_view(),
+    };
+    let err = s.solve(&p, None).map(|_| ()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            QpError::BadSize {
+                what: "inverse hessian factor rows",
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+}
+
 /// One solver reused over a sequence in which the Hessian repeats (as after a rejected
 /// SQP step: same matrix, other bounds), changes, changes form or comes back: every solve
 /// must equal a fresh solver's (the factorization cache must never serve a stale factor).

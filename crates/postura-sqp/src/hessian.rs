@@ -88,6 +88,10 @@ fn transport_local_matrix(
 pub(crate) struct UpdateScratch {
     hs: Vec<f64>,
     r: Vec<f64>,
+    /// After a (damped, possibly self-scaled) BFGS update of the usual form:
+    /// (sᵀHs, sᵀr, τ), with `hs` = H s and `r` the damped y, for the product form of the
+    /// inverse factor; `None` after any other outcome.
+    bfgs: Option<(f64, f64, f64)>,
 }
 
 /// One quasi-Newton update of `h` with the pair (s, y); returns false if skipped.
@@ -99,7 +103,8 @@ pub(crate) fn quasi_newton_update(
     scratch: &mut UpdateScratch,
 ) -> bool {
     let n = s.len();
-    let UpdateScratch { hs, r } = scratch;
+    let UpdateScratch { hs, r, bfgs } = scratch;
+    *bfgs = None;
     hs.resize(n, 0.0);
     r.resize(n, 0.0);
     // H s column by column (column-major storage); each entry sums over j in the same
@@ -175,6 +180,7 @@ pub(crate) fn quasi_newton_update(
                     *hij = tau * (*hij - hsi * hsj / shs) + ri * rj / sr;
                 }
             }
+            *bfgs = Some((shs, sr, tau));
             true
         }
     }
@@ -207,6 +213,14 @@ pub(crate) struct QuasiNewton {
     update_scratch: UpdateScratch,
     s_local: Vec<f64>,
     y_local: Vec<f64>,
+    /// Grouped BFGS / self-scaled BFGS: J with J Jᵀ = H⁻¹, kept by product-form updates
+    /// in O(n²) (so that the QP needs no factorization); `inverse_valid` is false for SR1,
+    /// individual mode, or after an update the product form does not cover.
+    inverse: DMatrix<f64>,
+    inverse_valid: bool,
+    /// Whether to keep `inverse` at all ([`crate::SqpSettings::regularize_bfgs`] off).
+    keep_inverse: bool,
+    ju: Vec<f64>,
 }
 
 impl QuasiNewton {
@@ -224,6 +238,7 @@ impl QuasiNewton {
         constraint_vars: &[Vec<usize>],
         rows: &[Range<usize>],
         bounds: (&[f64], &[f64]),
+        keep_inverse: bool,
     ) -> Self {
         let m = bounds.0.len();
         let n = manifold.tangent_size();
@@ -243,6 +258,10 @@ impl QuasiNewton {
             update_scratch: UpdateScratch::default(),
             s_local: Vec::new(),
             y_local: Vec::new(),
+            inverse: DMatrix::zeros(0, 0),
+            inverse_valid: false,
+            keep_inverse,
+            ju: Vec::new(),
         };
         match mode {
             HessianMode::Grouped => qn.grouped = DMatrix::zeros(n, n),
@@ -291,6 +310,15 @@ impl QuasiNewton {
                 self.grouped.as_mut_slice().fill(0.0);
                 for i in 0..self.n {
                     self.grouped[(i, i)] = self.diag0[i];
+                }
+                self.inverse_valid = self.keep_inverse
+                    && self.kind != HessianUpdate::Sr1
+                    && self.diag0.iter().all(|d| d.is_finite() && *d > 0.0);
+                if self.inverse_valid {
+                    self.inverse = DMatrix::zeros(self.n, self.n);
+                    for i in 0..self.n {
+                        self.inverse[(i, i)] = 1.0 / self.diag0[i].sqrt();
+                    }
                 }
             }
             HessianMode::Individual => {
@@ -342,6 +370,15 @@ impl QuasiNewton {
             HessianMode::Grouped => {
                 if !manifold.transport_is_identity() {
                     manifold.transport_matrix_blockwise(x, z, &mut self.grouped, &mut self.scratch);
+                    if self.inverse_valid {
+                        // (T H Tᵀ)⁻¹ = T H⁻¹ Tᵀ for the isometric transports: J ← T J.
+                        manifold.transport_rows_blockwise(
+                            x,
+                            z,
+                            &mut self.inverse,
+                            &mut self.scratch,
+                        );
+                    }
                 }
             }
             HessianMode::Individual => {
@@ -358,7 +395,49 @@ impl QuasiNewton {
 
     /// Grouped update with s = T_z z and y = ∇L(x⁺) − T_z ∇L(x) (eq. 22–23).
     pub(crate) fn update_grouped(&mut self, s: &[f64], y: &[f64]) {
-        quasi_newton_update(&mut self.grouped, s, y, self.kind, &mut self.update_scratch);
+        let updated =
+            quasi_newton_update(&mut self.grouped, s, y, self.kind, &mut self.update_scratch);
+        if !(self.inverse_valid && updated) {
+            return;
+        }
+        match self.update_scratch.bfgs {
+            Some((shs, sr, tau)) => self.update_inverse(s, shs, sr, tau),
+            None => self.inverse_valid = false,
+        }
+    }
+
+    /// Product form of the BFGS update (Brodlie, Gourlay & Greenstadt 1973) on the inverse
+    /// factor. With H' = τH, g = H' s, σ = sᵀH's and γ = sᵀr, the update is
+    /// H₊ = (I + u sᵀ) H' (I + s uᵀ) with u = r/√(σγ) − g/σ, so
+    /// H₊⁻¹ = M H'⁻¹ Mᵀ with M = (I + s uᵀ)⁻¹ = I − s uᵀ √(σ/γ) (as 1 + uᵀs = √(γ/σ)),
+    /// and J₊ = M J/√τ: two O(n²) passes.
+    fn update_inverse(&mut self, s: &[f64], shs: f64, sr: f64, tau: f64) {
+        let n = self.n;
+        let sigma = tau * shs;
+        let (hs, r) = (&self.update_scratch.hs, &self.update_scratch.r);
+        let a = 1.0 / (sigma * sr).sqrt();
+        // u = r/√(σγ) − g/σ with g = τ H s: the τ cancels in g/σ.
+        let u: &mut Vec<f64> = &mut self.ju;
+        u.clear();
+        u.extend(r.iter().zip(hs.iter()).map(|(ri, hi)| a * ri - hi / shs));
+        let c = (sigma / sr).sqrt();
+        let scale = 1.0 / tau.sqrt();
+        for col in self.inverse.as_mut_slice().chunks_exact_mut(n) {
+            if scale != 1.0 {
+                col.iter_mut().for_each(|v| *v *= scale);
+            }
+            let ut_j = dot(u, col);
+            let f = c * ut_j;
+            for (v, si) in col.iter_mut().zip(s) {
+                *v -= f * si;
+            }
+        }
+        self.inverse_valid = self.inverse.iter().all(|v| v.is_finite());
+    }
+
+    /// J with J Jᵀ = H⁻¹ for the current grouped approximation, when it is kept.
+    pub(crate) fn inverse_factor(&self) -> Option<&DMatrix<f64>> {
+        (self.mode == HessianMode::Grouped && self.inverse_valid).then_some(&self.inverse)
     }
 
     /// Individual updates: `cost_grads_*` are n × (cost terms) (columns), `jac_*` are
@@ -431,9 +510,98 @@ fn add_local(out: &mut DMatrix<f64>, cols: &[usize], h: &DMatrix<f64>, w: f64) {
     }
 }
 
+/// Dot product with four partial sums (it vectorizes; a single running sum does not).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn product_form_keeps_the_inverse_factor_of_the_approximation() {
+        // Grouped BFGS and self-scaled BFGS on a product with S² parts (non-identity
+        // transports): after transports and damped updates, J Jᵀ H = I.
+        use postura_manifold::{make, Manifold};
+        let man = CartesianProduct::new(vec![make::s2(), make::real(3), make::s2(), make::so3()]);
+        let n = man.tangent_size();
+        let x = [
+            0.0, 0.0, 1.0, 0.1, 0.2, 0.3, 0.6, 0.0, 0.8, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+            1.0,
+        ];
+        assert_eq!(x.len(), man.repr_size());
+        let mut rng = 0x9e3779b97f4a7c15u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let curvature = vec![1.0; n];
+        let lo = vec![f64::NEG_INFINITY; 0];
+        for kind in [HessianUpdate::Bfgs, HessianUpdate::SelfScaledBfgs] {
+            let mut qn = QuasiNewton::new(
+                &man,
+                kind,
+                HessianMode::Grouped,
+                0.5,
+                &curvature,
+                &[],
+                &[],
+                &[],
+                (&lo, &lo),
+                true,
+            );
+            let mut xc = x.to_vec();
+            for it in 0..12 {
+                let z: Vec<f64> = (0..n).map(|_| 0.3 * next()).collect();
+                qn.transport(&man, &xc, &z);
+                let mut s = z.clone();
+                man.transport(&xc, &z, &mut s);
+                let mut xn = vec![0.0; xc.len()];
+                man.retract(&xc, &z, &mut xn);
+                xc = xn;
+                // y from a fixed SPD matrix, with a negative-curvature pair now and then
+                // (damping).
+                let mut y: Vec<f64> = (0..n)
+                    .map(|i| (i as f64 + 1.0) * s[i] + 0.1 * s[(i + 1) % n])
+                    .collect();
+                if it % 5 == 4 {
+                    y.iter_mut().for_each(|v| *v = -*v);
+                }
+                qn.update_grouped(&s, &y);
+                let j = qn.inverse_factor().expect("kept for BFGS");
+                let err = (j * j.transpose() * &qn.grouped - DMatrix::identity(n, n)).amax();
+                assert!(err < 1e-8, "{kind:?} after {} updates: {err:e}", it + 1);
+            }
+        }
+        // SR1 and the floor on: no inverse factor.
+        for (kind, keep) in [(HessianUpdate::Sr1, true), (HessianUpdate::Bfgs, false)] {
+            let qn = QuasiNewton::new(
+                &man,
+                kind,
+                HessianMode::Grouped,
+                1.0,
+                &curvature,
+                &[],
+                &[],
+                &[],
+                (&lo, &lo),
+                keep,
+            );
+            assert!(qn.inverse_factor().is_none(), "{kind:?}");
+        }
+    }
 
     #[test]
     fn updates_satisfy_the_secant_equation() {

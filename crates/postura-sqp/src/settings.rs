@@ -103,6 +103,14 @@ pub struct SqpSettings {
     pub restoration_mu_min: f64,
     /// Scale of the initial Hessian approximation (a multiple of the identity), default 1.
     pub initial_hessian_scale: f64,
+    /// Apply the μ_min eigenvalue floor (Sec. III-D) to grouped BFGS and self-scaled BFGS
+    /// approximations too, default true. Damped BFGS keeps them positive definite, so
+    /// there the floor only conditions them. When false, each such approximation carries
+    /// a factor J of its inverse (J Jᵀ = H⁻¹) by product-form updates, O(n²) per
+    /// iteration, and the QP starts from J: the O(n³) regularization and the QP's
+    /// factorization are skipped. Measured: cube stacking 10% faster at n = 7 with the
+    /// same iterations; the posture generator needs the floor (G1 95% → 78% success).
+    pub regularize_bfgs: bool,
     /// Second-order correction in the main phase (Sec. III-C), default off.
     pub soc_in_main_phase: bool,
     /// Second-order correction in restoration, default on.
@@ -181,6 +189,7 @@ impl Default for SqpSettings {
             mu_min: 1e-6,
             restoration_mu_min: 1e-6,
             initial_hessian_scale: 1.0,
+            regularize_bfgs: true,
             soc_in_main_phase: false,
             soc_in_restoration: true,
             resume_restoration: false,

@@ -97,6 +97,8 @@ struct Workspace {
     /// again and its O(n³) factorization is skipped.
     h_factored: DMatrix<f64>,
     h_factored_mu: Option<f64>,
+    /// The last QP had H itself (in `h`) with the approximation's inverse factor, not `f`.
+    qp_hessian_in_h: bool,
     typical: Vec<f64>,
     box_lo: Vec<f64>,
     box_hi: Vec<f64>,
@@ -262,6 +264,7 @@ impl SqpSolver {
                 f: DMatrix::zeros(n, n),
                 h_factored: DMatrix::zeros(n, n),
                 h_factored_mu: None,
+                qp_hessian_in_h: false,
                 typical: vec![0.0; n],
                 box_lo: vec![0.0; n],
                 box_hi: vec![0.0; n],
@@ -323,6 +326,7 @@ impl SqpSolver {
             &cons_vars,
             &rows,
             (problem.lower(), problem.upper()),
+            !self.settings.regularize_bfgs,
         )
     }
 
@@ -829,12 +833,16 @@ impl SqpSolver {
             QpKind::Main => self.settings.mu_min,
             QpKind::Restoration => self.settings.restoration_mu_min,
         };
-        let same = ws.h_factored_mu == Some(mu_min)
-            && ws
-                .h
-                .iter()
-                .zip(ws.h_factored.iter())
-                .all(|(a, b)| a.to_bits() == b.to_bits());
+        // Without the floor on BFGS (`regularize_bfgs` off), a grouped BFGS approximation
+        // comes with its inverse factor: the QP starts from it, nothing is factorized.
+        let inverse = hess.inverse_factor();
+        let same = inverse.is_some()
+            || ws.h_factored_mu == Some(mu_min)
+                && ws
+                    .h
+                    .iter()
+                    .zip(ws.h_factored.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
         if !same {
             regularized_factor(&mut self.bk, &ws.h, mu_min, &mut ws.f);
             // Keep the factored H by swapping buffers (`h` is fully rewritten by the next
@@ -845,8 +853,15 @@ impl SqpSolver {
         stats.regularization_time += t.elapsed();
 
         let t = Instant::now();
+        ws.qp_hessian_in_h = inverse.is_some();
         let qp = QpProblem {
-            hessian: Hessian::Factor(ws.f.as_view()),
+            hessian: match inverse {
+                Some(j) => Hessian::InverseFactor {
+                    h: ws.h.as_view(),
+                    j: j.as_view(),
+                },
+                None => Hessian::Factor(ws.f.as_view()),
+            },
             g: &ws.g_qp,
             a: if jacobian_is_qp_matrix {
                 ws.jac.rows(0, m)
@@ -1306,10 +1321,15 @@ impl SqpSolver {
         let n = ws.n;
         let lin: f64 = (0..n).map(|j| ws.g_qp[j] * z[j]).sum();
         let mut quad = 0.0;
-        for col in 0..n {
-            let fc = &ws.f.as_slice()[col * n..(col + 1) * n];
-            let acc: f64 = fc.iter().zip(z).map(|(a, b)| a * b).sum();
-            quad += acc * acc;
+        // zᵀ H z of the QP's Hessian: H itself, or F Fᵀ from its regularized factor.
+        let (mat, square) = if ws.qp_hessian_in_h {
+            (&ws.h, false)
+        } else {
+            (&ws.f, true)
+        };
+        for (col, zc) in mat.as_slice().chunks_exact(n).zip(z) {
+            let acc: f64 = col.iter().zip(z).map(|(a, b)| a * b).sum();
+            quad += if square { acc * acc } else { zc * acc };
         }
         -(lin + 0.5 * quad)
     }
@@ -1787,6 +1807,7 @@ impl SqpSolver {
             &cons_vars,
             &rows,
             (problem.lower(), problem.upper()),
+            !set.regularize_bfgs,
         )
     }
 

@@ -382,6 +382,23 @@ fn resumed_restoration_and_cautious_growth_reach_the_same_optima() {
 }
 
 #[test]
+fn bfgs_without_the_floor_reaches_the_same_optima() {
+    // Grouped BFGS and self-scaled BFGS with `regularize_bfgs` off: the QP starts from the
+    // product-form inverse factor, nothing is factorized.
+    let settings: Vec<SqpSettings> = [HessianUpdate::Bfgs, HessianUpdate::SelfScaledBfgs]
+        .into_iter()
+        .map(|u| SqpSettings {
+            hessian_update: u,
+            restoration_hessian_update: u,
+            regularize_bfgs: false,
+            ..SqpSettings::default()
+        })
+        .collect();
+    let (failures, _) = hock_schittkowski_runs(&settings);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
 fn initial_curvature_is_checked_and_starts_quasi_newton_at_the_given_scale() {
     let mut b = ProblemBuilder::new();
     let x = b.add_variable("x", make::real(2), &[0.0, 0.0]).unwrap();

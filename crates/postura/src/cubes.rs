@@ -1212,6 +1212,10 @@ pub fn solve_instance(
 ///
 /// Medians are over the successful instances (over all instances when none succeeded);
 /// `median_time_per_iteration_s` is the median of each instance's time / iterations.
+fn yes() -> bool {
+    true
+}
+
 fn unit_scale() -> f64 {
     1.0
 }
@@ -1232,6 +1236,10 @@ pub struct BenchSummary {
     /// ([`postura_sqp::SqpSettings::initial_hessian_scale`]).
     #[serde(default = "unit_scale")]
     pub initial_hessian_scale: f64,
+    /// Whether the BFGS approximations had the eigenvalue floor
+    /// ([`postura_sqp::SqpSettings::regularize_bfgs`]).
+    #[serde(default = "yes")]
+    pub regularize_bfgs: bool,
     /// Number of cubes.
     pub n_cubes: usize,
     /// Number of instances solved.
@@ -1338,6 +1346,7 @@ pub fn summarize(
         hessian: settings.hessian_update.as_str().into(),
         hessian_mode: settings.hessian_mode.as_str().into(),
         initial_hessian_scale: settings.initial_hessian_scale,
+        regularize_bfgs: settings.regularize_bfgs,
         n_cubes,
         instances: k,
         success_rate: if k == 0 {

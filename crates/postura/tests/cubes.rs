@@ -301,9 +301,15 @@ fn solve_and_check(n: usize) {
         return;
     };
     let set = CubeSet::from_path(&path).unwrap();
-    for f in Formulation::ALL {
-        let settings =
+    // Both formulations, with and without the floor on the BFGS approximation (without
+    // it, the QP starts from the product-form inverse factor).
+    for (f, regularize_bfgs) in Formulation::ALL
+        .into_iter()
+        .flat_map(|f| [(f, true), (f, false)])
+    {
+        let mut settings =
             bench_cubes::bench_settings(HessianUpdate::default(), HessianMode::Grouped, None);
+        settings.regularize_bfgs = regularize_bfgs;
         let mut solver = SqpSolver::new(settings);
         let (o, r) = cubes::solve_instance(&set, 0, f, &mut solver).unwrap();
         assert!(
@@ -425,6 +431,10 @@ fn summaries_record_the_initial_hessian_scale() {
     v.as_object_mut().unwrap().remove("initial_hessian_scale");
     let back: cubes::BenchSummary = serde_json::from_value(v).unwrap();
     assert_eq!(back.initial_hessian_scale, 1.0);
+    assert!(back.regularize_bfgs);
+    settings.regularize_bfgs = false;
+    let s = cubes::summarize(set.n_cubes, Formulation::Manifold, &settings, &[]);
+    assert!(!s.regularize_bfgs);
 }
 
 #[test]

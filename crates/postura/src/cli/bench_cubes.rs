@@ -56,6 +56,11 @@ pub struct CubesBenchArgs {
     #[arg(long, value_parser = parse_positive, allow_hyphen_values = true)]
     pub initial_hessian_scale: Option<f64>,
     /// Write every instance's final point here (one file, formulation and update only).
+    /// Turn off the μ_min eigenvalue floor on the (positive definite) BFGS approximations
+    /// (`SqpSettings::regularize_bfgs`): grouped BFGS then keeps an inverse factor by
+    /// product-form updates and nothing is factorized per iteration.
+    #[arg(long)]
+    pub no_regularize_bfgs: bool,
     #[arg(long)]
     pub solutions: Option<PathBuf>,
     /// Draw Fig. 8 (iterations, total time, time per iteration and success against n) as a PNG.
@@ -308,6 +313,7 @@ pub fn run(args: &CubesBenchArgs) -> anyhow::Result<ExitCode> {
                 if let Some(h) = args.initial_hessian_scale {
                     settings.initial_hessian_scale = h;
                 }
+                settings.regularize_bfgs = !args.no_regularize_bfgs;
                 let outcomes = run_set(&set, formulation, &settings, &indices)?;
                 let summary = cubes::summarize(set.n_cubes, formulation, &settings, &outcomes);
                 {
@@ -391,6 +397,9 @@ fn curves(summaries: &[BenchSummary], reference: bool) -> Vec<Curve> {
         let mut mode = s.hessian_mode.clone();
         if s.initial_hessian_scale != 1.0 {
             mode.push_str(&format!(" H0 = {}", s.initial_hessian_scale));
+        }
+        if !s.regularize_bfgs {
+            mode.push_str(" no floor");
         }
         groups
             .entry((

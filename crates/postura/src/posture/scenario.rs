@@ -13,6 +13,7 @@
 //! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
 //! # rho_max, hessian_mode, restoration_hessian_update, restoration_hessian_mode,
 //! # soc_in_main_phase, initial_hessian_scale, resume_restoration, cautious_growth,
+//! # regularize_bfgs (the μ_min floor on BFGS approximations; default true),
 //! # elastic_regularization (of the QP's infeasibility diagnosis), mu_min,
 //! # restoration_mu_min (Bunch–Kaufman regularization floors, main phase / restoration)
 //!
@@ -121,6 +122,7 @@ struct SolverToml {
     initial_hessian_scale: Option<f64>,
     resume_restoration: Option<bool>,
     cautious_growth: Option<bool>,
+    regularize_bfgs: Option<bool>,
     elastic_regularization: Option<f64>,
     mu_min: Option<f64>,
     restoration_mu_min: Option<f64>,
@@ -1263,6 +1265,9 @@ fn solver_settings(
     }
     if let Some(b) = s.cautious_growth {
         out.cautious_growth = b;
+    }
+    if let Some(b) = s.regularize_bfgs {
+        out.regularize_bfgs = b;
     }
     let upd = |x: &Option<Spanned<String>>,
                name: &str,

@@ -128,6 +128,21 @@ pub struct QpProblem<'a> {
     pub zl: &'a [f64],
     /// Upper simple bounds on z (length n); `+∞` allowed.
     pub zu: &'a [f64],
+    /// Where A may be non-zero, if known: then only those entries are read (for a large,
+    /// sparse A given densely, reading it whole is what costs).
+    pub a_pattern: Option<ColumnPattern<'a>>,
+}
+
+/// The rows where each column of A may be non-zero: a promise that the entries outside
+/// are zero, which lets the solver skip reading them (checked for shape only;
+/// [`QpProblem::kkt_residuals`] reads A whole).
+#[derive(Clone, Copy, Debug)]
+pub struct ColumnPattern<'a> {
+    /// Column j's row ranges are `ranges[ptr[j]..ptr[j + 1]]` (length n + 1, from 0).
+    pub ptr: &'a [usize],
+    /// Row ranges `(start, end)`, end exclusive, non-empty, ascending and disjoint within a
+    /// column, within `0..m`.
+    pub ranges: &'a [(usize, usize)],
 }
 
 /// Solver settings.
@@ -273,6 +288,14 @@ impl Default for QpSolution {
 /// Errors on bad input (the solver never panics on user data).
 #[derive(Debug, thiserror::Error)]
 pub enum QpError {
+    /// A [`ColumnPattern`] is malformed.
+    #[error("constraint matrix pattern, column {column}: {reason}")]
+    BadPattern {
+        /// The column where it was found.
+        column: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
     /// A vector or matrix has the wrong size.
     #[error("{what}: expected size {expected}, got {got}")]
     BadSize {
@@ -459,6 +482,32 @@ fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), QpEr
             got,
         })
     }
+}
+
+/// The shape of a [`ColumnPattern`]: O(n + number of ranges).
+fn check_pattern(p: &ColumnPattern<'_>, n: usize, m: usize) -> Result<(), QpError> {
+    check_len("pattern column pointers", n + 1, p.ptr.len())?;
+    let bad = |column: usize, reason: &'static str| Err(QpError::BadPattern { column, reason });
+    if p.ptr[0] != 0 || p.ptr[n] != p.ranges.len() {
+        return bad(0, "pointers must run from 0 to the number of ranges");
+    }
+    for j in 0..n {
+        let (a, b) = (p.ptr[j], p.ptr[j + 1]);
+        if a > b {
+            return bad(j, "pointers must not decrease");
+        }
+        let mut last_end = 0;
+        for &(lo, hi) in &p.ranges[a..b] {
+            if lo >= hi || hi > m {
+                return bad(j, "a range must be non-empty and within the rows");
+            }
+            if lo < last_end {
+                return bad(j, "ranges must be ascending and disjoint");
+            }
+            last_end = hi;
+        }
+    }
+    Ok(())
 }
 
 fn check_bounds(
@@ -839,49 +888,56 @@ impl QpSolver {
         self.rnorm.clear();
         self.rnorm.resize(m, 0.0);
         self.rnorm_inv.resize(m, 0.0);
-        // Pass 1: finiteness and the number of non-zeros, as plain folds over the columns
-        // (A's storage order), which vectorize.
-        let mut nnz = 0usize;
+        // One pass over A by columns (its storage order), compressing the non-zeros,
+        // branch-free (every entry of a non-zero block is written, the cursor only advances
+        // past non-zeros, so a zero's slot is taken by the next entry; one spare slot takes
+        // a trailing zero): the branchy scatter it replaced mispredicted on most of the
+        // 7%-dense cube-stacking rows. Blocks of zeros (most of them: the non-zeros of a
+        // column cluster in the rows of the terms of its variable) are skipped after one
+        // vectorized test; the others are checked for finiteness (a zero block is finite).
+        // Whether A is sparse enough is known at the end; if not, the dense copy follows.
+        let cap = n * m + 1;
+        if self.cs_row.len() < cap {
+            self.cs_row.resize(cap, 0);
+            self.cs_val.resize(cap, 0.0);
+        }
+        self.cs_ptr.clear();
+        let mut e = 0usize;
+        const BLOCK: usize = 8;
+        let whole = [(0, m)];
         for j in (0..n).filter(|_| m > 0) {
+            self.cs_ptr.push(e as u32);
             let col = problem.a.column(j);
             let col = col.as_slice();
-            if !col.iter().fold(true, |ok, v| ok & v.is_finite()) {
-                let i = col.iter().position(|v| !v.is_finite()).unwrap_or(0);
-                return Err(QpError::NotFiniteEntry {
-                    what: "constraint matrix",
-                    row: i,
-                    col: j,
-                });
-            }
-            nnz += col.iter().filter(|v| **v != 0.0).count();
-        }
-        self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
-        if self.sparse {
-            // Compression by columns in A's storage order, branch-free (every entry is
-            // written, the cursor only advances past non-zeros, so a zero's slot is taken by
-            // the next entry; one spare slot takes a trailing zero): the branchy scatter it
-            // replaces mispredicted on most of the 7%-dense cube-stacking rows.
-            self.cs_row.resize(nnz + 1, 0);
-            self.cs_val.resize(nnz + 1, 0.0);
-            self.cs_ptr.clear();
-            let mut e = 0usize;
-            const BLOCK: usize = 8;
-            for j in 0..n {
-                self.cs_ptr.push(e as u32);
-                let col = problem.a.column(j);
-                // Blocks of zeros (most of them: the non-zeros of a column cluster in the
-                // rows of the terms of its variable) are skipped after one vectorized test.
-                for (b, block) in col.as_slice().chunks(BLOCK).enumerate() {
+            let ranges = match &problem.a_pattern {
+                Some(p) => &p.ranges[p.ptr[j]..p.ptr[j + 1]],
+                None => &whole[..],
+            };
+            for &(lo, hi) in ranges {
+                for (b, block) in col[lo..hi].chunks(BLOCK).enumerate() {
                     if block.iter().fold(true, |z, v| z & (*v == 0.0)) {
                         continue;
                     }
+                    let first = lo + b * BLOCK;
+                    if !block.iter().fold(true, |ok, v| ok & v.is_finite()) {
+                        let k = block.iter().position(|v| !v.is_finite()).unwrap_or(0);
+                        return Err(QpError::NotFiniteEntry {
+                            what: "constraint matrix",
+                            row: first + k,
+                            col: j,
+                        });
+                    }
                     for (k, v) in block.iter().enumerate() {
-                        self.cs_row[e] = (b * BLOCK + k) as u32;
+                        self.cs_row[e] = (first + k) as u32;
                         self.cs_val[e] = *v;
                         e += usize::from(*v != 0.0);
                     }
                 }
             }
+        }
+        let nnz = e;
+        self.sparse = (nnz as f64) < SPARSE_DENSITY * (n * m) as f64;
+        if self.sparse {
             self.cs_ptr.push(e as u32);
             debug_assert_eq!(e, nnz);
             // Row counts, their prefix sums, then the scatter into rows, in which sp_ptr[i]
@@ -919,8 +975,23 @@ impl QpSolver {
             self.at.resize(n * m, 0.0);
             for j in 0..n {
                 let col = problem.a.column(j);
-                for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
-                    *dst = *v;
+                match &problem.a_pattern {
+                    None => {
+                        for (dst, v) in self.at[j..].iter_mut().step_by(n).zip(col.as_slice()) {
+                            *dst = *v;
+                        }
+                    }
+                    // Only the pattern is read; the rest of the column is zero.
+                    Some(p) => {
+                        for i in 0..m {
+                            self.at[j + i * n] = 0.0;
+                        }
+                        for &(lo, hi) in &p.ranges[p.ptr[j]..p.ptr[j + 1]] {
+                            for i in lo..hi {
+                                self.at[j + i * n] = col[i];
+                            }
+                        }
+                    }
                 }
             }
             for (i, r) in self.rnorm.iter_mut().enumerate() {
@@ -985,6 +1056,9 @@ impl QpSolver {
         }
         if m > 0 {
             check_len("constraint matrix columns", n, p.a.ncols())?;
+        }
+        if let Some(pat) = &p.a_pattern {
+            check_pattern(pat, n, m)?;
         }
         check_len("l", m, p.l.len())?;
         check_len("u", m, p.u.len())?;

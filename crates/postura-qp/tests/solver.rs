@@ -243,6 +243,112 @@ fn inverse_factor_input_gives_the_same_solutions_and_diagnoses() {
     );
 }
 
+/// The pattern of each column's non-zero rows as maximal ranges (a pattern that is exact).
+fn pattern_of(a: &DMatrix<f64>) -> (Vec<usize>, Vec<(usize, usize)>) {
+    let mut ptr = vec![0];
+    let mut ranges = Vec::new();
+    for j in 0..a.ncols() {
+        let mut i = 0;
+        while i < a.nrows() {
+            if a[(i, j)] != 0.0 {
+                let lo = i;
+                while i < a.nrows() && a[(i, j)] != 0.0 {
+                    i += 1;
+                }
+                ranges.push((lo, i));
+            } else {
+                i += 1;
+            }
+        }
+        ptr.push(ranges.len());
+    }
+    (ptr, ranges)
+}
+
+#[test]
+fn a_column_pattern_reads_only_its_entries_and_gives_the_same_solutions() {
+    use postura_qp::ColumnPattern;
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    // Sparse (compressed rows) and dense storage inside the solver.
+    for qp in [
+        random_sparse_qp(&mut rng, 15, 40, 3),
+        random_qp(&mut rng, 10, 16, 1),
+    ] {
+        let reference = solve(&qp);
+        let (ptr, ranges) = pattern_of(&qp.a);
+        // Entries outside the pattern are never read: garbage there changes nothing.
+        let mut dirty = qp.a.clone();
+        for j in 0..dirty.ncols() {
+            for i in 0..dirty.nrows() {
+                if dirty[(i, j)] == 0.0 {
+                    dirty[(i, j)] = f64::NAN;
+                }
+            }
+        }
+        let mut p = qp.problem();
+        p.a = dirty.as_view();
+        p.a_pattern = Some(ColumnPattern {
+            ptr: &ptr,
+            ranges: &ranges,
+        });
+        let mut s = QpSolver::new(QpSettings::default());
+        let sol = s.solve(&p, None).unwrap();
+        assert_eq!(sol.status, reference.status);
+        assert_eq!(sol.z, reference.z);
+        assert_eq!(sol.active_set, reference.active_set);
+        // A pattern wider than the non-zeros (whole columns) gives the same too.
+        let m = qp.m();
+        let full_ptr: Vec<usize> = (0..=qp.n()).collect();
+        let full = vec![(0, m); qp.n()];
+        let mut p = qp.problem();
+        p.a_pattern = Some(ColumnPattern {
+            ptr: &full_ptr,
+            ranges: &full,
+        });
+        assert_eq!(s.solve(&p, None).unwrap().z, reference.z);
+    }
+    // Malformed patterns are errors naming the column.
+    let qp = random_qp(&mut rng, 4, 5, 1);
+    // (pointers, ranges, column named in the error; None: a size error)
+    type Case = (Vec<usize>, Vec<(usize, usize)>, Option<usize>);
+    let cases: Vec<Case> = vec![
+        (vec![0, 1, 2, 3], vec![(0, 5); 3], None), // 3 + 1 pointers for 4 columns
+        (
+            vec![0, 1, 2, 3, 4],
+            vec![(0, 5), (0, 6), (0, 5), (0, 5)],
+            Some(1),
+        ), // beyond m
+        (
+            vec![0, 1, 3, 4, 5],
+            vec![(0, 5), (2, 4), (1, 3), (0, 5), (0, 5)],
+            Some(1),
+        ), // overlap
+        (
+            vec![0, 1, 2, 3, 4],
+            vec![(0, 5), (3, 3), (0, 5), (0, 5)],
+            Some(1),
+        ), // empty
+    ];
+    for (ptr, ranges, column) in cases {
+        let mut p = qp.problem();
+        p.a_pattern = Some(ColumnPattern {
+            ptr: &ptr,
+            ranges: &ranges,
+        });
+        let err = QpSolver::new(QpSettings::default())
+            .solve(&p, None)
+            .map(|_| ())
+            .unwrap_err();
+        match column {
+            None => assert!(matches!(err, QpError::BadSize { .. }), "{err:?}"),
+            Some(c) => assert!(
+                matches!(err, QpError::BadPattern { column, .. } if column == c),
+                "{err:?}"
+            ),
+        }
+    }
+}
+
 /// One solver reused over a sequence in which the Hessian repeats (as after a rejected
 /// SQP step: same matrix, other bounds), changes, changes form or comes back: every solve
 /// must equal a fresh solver's (the factorization cache must never serve a stale factor).

@@ -10,7 +10,9 @@ use crate::result::{IterationRecord, KktResiduals, Phase, SolveResult, SolveStat
 use crate::settings::{HessianMode, HessianUpdate, SqpSettings};
 use nalgebra::DMatrix;
 use postura_manifold::Manifold;
-use postura_qp::{ActiveBound, ActiveSet, Hessian, Infeasibility, QpProblem, QpSolver, QpStatus};
+use postura_qp::{
+    ActiveBound, ActiveSet, ColumnPattern, Hessian, Infeasibility, QpProblem, QpSolver, QpStatus,
+};
 use std::time::Instant;
 
 /// Which rows of the restoration problem (20)–(21) are relaxed.
@@ -120,6 +122,17 @@ struct Workspace {
     best_x: Vec<f64>,
     best_lambda: Vec<f64>,
     linear_rows: Vec<bool>,
+    /// Where the constraint Jacobian may be non-zero, column by column (the rows of the
+    /// terms depending on each tangent coordinate): the QP then reads only there.
+    pattern_ptr: Vec<usize>,
+    pattern_ranges: Vec<(usize, usize)>,
+    /// The constraint term of each row.
+    row_term: Vec<usize>,
+    /// The pattern of the kept rows (renumbered), and the renumbering: `qp_pos[i]` is the
+    /// number of kept rows before problem row `i`.
+    qp_pattern_ptr: Vec<usize>,
+    qp_pattern_ranges: Vec<(usize, usize)>,
+    qp_pos: Vec<usize>,
 }
 
 /// The SQP solver: settings plus a workspace reused across solves of problems of the
@@ -281,6 +294,12 @@ impl SqpSolver {
                 best_x: vec![0.0; r],
                 best_lambda: vec![0.0; m],
                 linear_rows: Vec::new(),
+                pattern_ptr: Vec::new(),
+                pattern_ranges: Vec::new(),
+                row_term: Vec::new(),
+                qp_pattern_ptr: Vec::new(),
+                qp_pattern_ranges: Vec::new(),
+                qp_pos: Vec::new(),
             };
         }
         ws.typical.copy_from_slice(problem.typical_step());
@@ -299,6 +318,14 @@ impl SqpSolver {
             }
         }
         ws.linear_rows = problem.linear_rows();
+        jacobian_pattern(problem, &mut ws.pattern_ptr, &mut ws.pattern_ranges);
+        ws.row_term.clear();
+        ws.row_term.resize(m, 0);
+        for (t, term) in problem.constraints.iter().enumerate() {
+            ws.row_term[term.rows.clone()]
+                .iter_mut()
+                .for_each(|v| *v = t);
+        }
         ws.active = None;
         ws.active_rest = None;
         ws.screen_countdown = 0;
@@ -751,16 +778,21 @@ impl SqpSolver {
             QpKind::Restoration => {
                 let sets = sets.expect("restoration QP needs its sets");
                 ws.g_qp.fill(0.0);
+                // Over the columns of each row's term only (the others are zero).
                 for &i in &sets.lower {
                     ws.row_l[i] = f64::NEG_INFINITY;
-                    for j in 0..n {
-                        ws.g_qp[j] -= ws.jac[(i, j)];
+                    for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
+                        for j in cols.clone() {
+                            ws.g_qp[j] -= ws.jac[(i, j)];
+                        }
                     }
                 }
                 for &i in &sets.upper {
                     ws.row_u[i] = f64::INFINITY;
-                    for j in 0..n {
-                        ws.g_qp[j] += ws.jac[(i, j)];
+                    for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
+                        for j in cols.clone() {
+                            ws.g_qp[j] += ws.jac[(i, j)];
+                        }
                     }
                 }
             }
@@ -786,7 +818,37 @@ impl SqpSolver {
         // Every row kept and no tangent constraint (cube stacking): the QP reads the
         // Jacobian itself, no copy.
         let jacobian_is_qp_matrix = r == m && k == 0;
-        for j in (0..n).filter(|_| !jacobian_is_qp_matrix) {
+        // Without tangent constraints, the kept rows' pattern (the Jacobian's, renumbered):
+        // only those entries are copied, and the QP reads only those.
+        let with_pattern = k == 0;
+        if !jacobian_is_qp_matrix && with_pattern {
+            ws.qp_pos.clear();
+            ws.qp_pos.resize(m + 1, 0);
+            for &i in &ws.qp_rows {
+                ws.qp_pos[i + 1] = 1;
+            }
+            for i in 0..m {
+                ws.qp_pos[i + 1] += ws.qp_pos[i];
+            }
+            ws.qp_pattern_ptr.clear();
+            ws.qp_pattern_ranges.clear();
+            ws.qp_pattern_ptr.push(0);
+            for j in 0..n {
+                let src = &ws.jac.as_slice()[j * m..(j + 1) * m];
+                let dst = &mut ws.a.as_mut_slice()[j * mq..j * mq + r];
+                for &(lo, hi) in &ws.pattern_ranges[ws.pattern_ptr[j]..ws.pattern_ptr[j + 1]] {
+                    let (a, b) = (ws.qp_pos[lo], ws.qp_pos[hi]);
+                    if a < b {
+                        ws.qp_pattern_ranges.push((a, b));
+                        for (d, &i) in dst[a..b].iter_mut().zip(&ws.qp_rows[a..b]) {
+                            *d = src[i];
+                        }
+                    }
+                }
+                ws.qp_pattern_ptr.push(ws.qp_pattern_ranges.len());
+            }
+        }
+        for j in (0..n).filter(|_| !jacobian_is_qp_matrix && !with_pattern) {
             let src = &ws.jac.as_slice()[j * m..(j + 1) * m];
             let dst = &mut ws.a.as_mut_slice()[j * mq..j * mq + r];
             for (d, &i) in dst.iter_mut().zip(&ws.qp_rows) {
@@ -872,6 +934,19 @@ impl SqpSolver {
             u: &ws.u_qp[..rows],
             zl: &ws.zl,
             zu: &ws.zu,
+            a_pattern: if jacobian_is_qp_matrix {
+                Some(ColumnPattern {
+                    ptr: &ws.pattern_ptr,
+                    ranges: &ws.pattern_ranges,
+                })
+            } else if with_pattern {
+                Some(ColumnPattern {
+                    ptr: &ws.qp_pattern_ptr,
+                    ranges: &ws.qp_pattern_ranges,
+                })
+            } else {
+                None
+            },
         };
         // Diagnosis warm start: the previous diagnosis, renumbered to this QP's rows.
         let diag_warm = match (&ws.diag, kind) {
@@ -1065,6 +1140,38 @@ fn push_log(
             qp_status,
             accepted,
         });
+    }
+}
+
+/// For each tangent column, the row ranges of the constraint terms depending on it,
+/// ascending and merged ([`ColumnPattern`] layout): outside them the Jacobian is zero
+/// (a term writes only its arguments' columns).
+fn jacobian_pattern(problem: &Problem, ptr: &mut Vec<usize>, ranges: &mut Vec<(usize, usize)>) {
+    let n = problem.manifold().tangent_size();
+    let mut per_col: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
+    for t in &problem.constraints {
+        if t.rows.is_empty() {
+            continue;
+        }
+        for r in &t.tangent_ranges {
+            for c in r.clone() {
+                per_col[c].push((t.rows.start, t.rows.end));
+            }
+        }
+    }
+    ptr.clear();
+    ranges.clear();
+    ptr.push(0);
+    for list in &mut per_col {
+        list.sort_unstable();
+        let start = ranges.len();
+        for &(lo, hi) in list.iter() {
+            match ranges[start..].last_mut() {
+                Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+                _ => ranges.push((lo, hi)),
+            }
+        }
+        ptr.push(ranges.len());
     }
 }
 
@@ -1283,13 +1390,16 @@ impl SqpSolver {
         for j in 0..n {
             let (mid, rad) = (0.5 * (ws.zl[j] + ws.zu[j]), 0.5 * (ws.zu[j] - ws.zl[j]));
             let col = &ws.jac.as_slice()[j * m..(j + 1) * m];
-            for ((a, c), r) in col
-                .iter()
-                .zip(ws.row_lo.iter_mut())
-                .zip(ws.row_hi.iter_mut())
-            {
-                *c += a * mid;
-                *r += a.abs() * rad;
+            // Only where the column may be non-zero (the rest adds zeros).
+            for &(lo, hi) in &ws.pattern_ranges[ws.pattern_ptr[j]..ws.pattern_ptr[j + 1]] {
+                for ((a, c), r) in col[lo..hi]
+                    .iter()
+                    .zip(ws.row_lo[lo..hi].iter_mut())
+                    .zip(ws.row_hi[lo..hi].iter_mut())
+                {
+                    *c += a * mid;
+                    *r += a.abs() * rad;
+                }
             }
         }
         for i in 0..m {
@@ -1428,9 +1538,12 @@ impl SqpSolver {
         for i in 0..m {
             let li = lam[i];
             if li != 0.0 {
-                for j in 0..n {
-                    ws.grad_l[j] += ws.jac[(i, j)] * li;
-                    ws.grad_l_new[j] += ws.jac_trial[(i, j)] * li;
+                // Only the columns of the row's term (the others are zero).
+                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
+                    for j in cols.clone() {
+                        ws.grad_l[j] += ws.jac[(i, j)] * li;
+                        ws.grad_l_new[j] += ws.jac_trial[(i, j)] * li;
+                    }
                 }
             }
         }
@@ -1812,7 +1925,7 @@ impl SqpSolver {
     }
 
     /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`).
-    fn restoration_gradient(&mut self, _problem: &Problem, sets: &RestorationSets, trial: bool) {
+    fn restoration_gradient(&mut self, problem: &Problem, sets: &RestorationSets, trial: bool) {
         let ws = &mut self.ws;
         let (jac, out) = if trial {
             (&ws.jac_trial, &mut ws.grad_phi_trial)
@@ -1820,15 +1933,14 @@ impl SqpSolver {
             (&ws.jac, &mut ws.grad_phi)
         };
         out.fill(0.0);
-        let n = jac.ncols();
-        for &i in &sets.lower {
-            for j in 0..n {
-                out[(j, 0)] -= jac[(i, j)];
-            }
-        }
-        for &i in &sets.upper {
-            for j in 0..n {
-                out[(j, 0)] += jac[(i, j)];
+        // Over the columns of each row's term only (the others are zero).
+        for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
+            for &i in rows {
+                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
+                    for j in cols.clone() {
+                        out[(j, 0)] += sign * jac[(i, j)];
+                    }
+                }
             }
         }
     }

@@ -31,6 +31,7 @@ impl OwnedQp {
             u: &self.u,
             zl: &self.zl,
             zu: &self.zu,
+            a_pattern: None,
         }
     }
     pub fn n(&self) -> usize {

@@ -73,6 +73,7 @@ impl QpInstance {
             u: &self.u,
             zl: &self.zl,
             zu: &self.zu,
+            a_pattern: None,
         }
     }
 }

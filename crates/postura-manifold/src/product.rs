@@ -125,11 +125,7 @@ impl CartesianProduct {
                 let t = r.len();
                 let tm = &blocks[at..at + t * t];
                 at += t * t;
-                let ac = &mut col[r];
-                v[..t].copy_from_slice(ac);
-                for (k, out) in ac.iter_mut().enumerate() {
-                    *out = (0..t).map(|b| tm[b * t + k] * v[b]).sum();
-                }
+                apply_block(tm, &mut col[r], v);
             }
         }
     }
@@ -364,12 +360,25 @@ fn transport_block_rows(
     a: &mut nalgebra::DMatrix<f64>,
     v: &mut [f64],
 ) {
-    let (n, t) = (a.nrows(), r.len());
+    let n = a.nrows();
     for c in 0..a.ncols() {
-        let ac = &mut a.as_mut_slice()[c * n + r.start..c * n + r.end];
-        v[..t].copy_from_slice(ac);
-        for (k, out) in ac.iter_mut().enumerate() {
-            *out = (0..t).map(|b| tm[b * t + k] * v[b]).sum();
-        }
+        apply_block(tm, &mut a.as_mut_slice()[c * n + r.start..c * n + r.end], v);
+    }
+}
+
+/// `x ← T x` for the t × t block T (column-major in `tm`, t = `x.len()`), `v` scratch.
+#[inline(always)]
+fn apply_block(tm: &[f64], x: &mut [f64], v: &mut [f64]) {
+    let t = x.len();
+    if t == 2 {
+        // S² in intrinsic coordinates: the common case, without the generic loop.
+        let (v0, v1) = (x[0], x[1]);
+        x[0] = tm[0] * v0 + tm[2] * v1;
+        x[1] = tm[1] * v0 + tm[3] * v1;
+        return;
+    }
+    v[..t].copy_from_slice(x);
+    for (k, out) in x.iter_mut().enumerate() {
+        *out = (0..t).map(|b| tm[b * t + k] * v[b]).sum();
     }
 }

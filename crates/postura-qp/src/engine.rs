@@ -16,7 +16,7 @@
 //! objective increases until no constraint is violated (optimal) or a violated constraint
 //! can be added with an unbounded dual step (infeasible).
 
-use crate::linalg::{axpy, axpy4, dot, dot4, norm2, rotate, two_cols};
+use crate::linalg::{axpy, axpy4, axpy_cols4, dot, dot4, norm2, rotate, two_cols};
 
 /// One constraint of the working set: `sign · nᵀ z ≥ b` (with `b = sign · bound`).
 #[derive(Clone, Copy, Debug)]
@@ -391,13 +391,26 @@ impl Engine {
             let (c, v) = (&mut self.c[q..], &self.d[q..]);
             axpy(-f, v, c);
         }
-        // J₂ ← J₂ (I − β v vᵀ): columns with v_k = 0 are untouched.
+        // J₂ ← J₂ (I − β v vᵀ): columns with v_k = 0 are untouched; four columns per pass
+        // over w (the same fused operations as one axpy per column).
+        let mut group = [(0usize, 0.0f64); 4];
+        let mut g = 0;
         for k in q + 1..n {
             let vk = self.d[k];
             if vk != 0.0 {
-                let (w, col) = (&self.w, &mut self.j[k * n..(k + 1) * n]);
-                axpy(-beta * vk, w, col);
+                group[g] = (k, -beta * vk);
+                g += 1;
+                if g == 4 {
+                    let alpha = [group[0].1, group[1].1, group[2].1, group[3].1];
+                    let cols = [group[0].0, group[1].0, group[2].0, group[3].0];
+                    axpy_cols4(alpha, &self.w, &mut self.j, cols);
+                    g = 0;
+                }
             }
+        }
+        for &(k, a) in &group[..g] {
+            let (w, col) = (&self.w, &mut self.j[k * n..(k + 1) * n]);
+            axpy(a, w, col);
         }
         {
             let inv = 1.0 / alpha;

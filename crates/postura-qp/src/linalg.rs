@@ -99,6 +99,29 @@ pub(crate) fn axpy4(alpha: [f64; 4], x: [&[f64]; 4], y: &mut [f64]) {
     portable::axpy4(alpha, x, y)
 }
 
+/// `cⱼ += aⱼ x` for four distinct columns `cols` of the column-major buffer `buf` (leading
+/// dimension `n`, columns of length `n = x.len()`): one fused multiply-add per entry, as
+/// four [`axpy`] calls (bitwise the same), with one load of `x` per four columns.
+/// Panics if the columns repeat or do not fit in `buf` (callers pass their own indices).
+#[inline(always)]
+pub(crate) fn axpy_cols4(alpha: [f64; 4], x: &[f64], buf: &mut [f64], cols: [usize; 4]) {
+    let n = x.len();
+    for (a, &c) in cols.iter().enumerate() {
+        assert!((c + 1) * n <= buf.len() && cols[a + 1..].iter().all(|&d| d != c));
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if avx2_fma() {
+            // SAFETY: AVX2 and FMA are there; the four columns are distinct and in `buf`
+            // (checked above), and `x` cannot alias `buf` (a shared and a mutable borrow).
+            return unsafe { x86::axpy_cols4(alpha, x, buf.as_mut_ptr(), cols) };
+        }
+    }
+    for (a, c) in alpha.iter().zip(cols) {
+        portable::axpy(*a, x, &mut buf[c * n..(c + 1) * n]);
+    }
+}
+
 /// Applies a plane rotation to two slices (over their common length):
 /// `x ← c x + s y`, `y ← −s x + c y`.
 #[inline(always)]
@@ -317,6 +340,43 @@ mod x86 {
                 v = alpha[j].mul_add(*p[j].add(k), v);
             }
             *py.add(k) = v;
+            k += 1;
+        }
+    }
+
+    /// See [`super::axpy_cols4`]; `buf` must hold the four distinct columns of length
+    /// `x.len()`.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn axpy_cols4(alpha: [f64; 4], x: &[f64], buf: *mut f64, cols: [usize; 4]) {
+        let n = x.len();
+        let px = x.as_ptr();
+        let p = [
+            buf.add(cols[0] * n),
+            buf.add(cols[1] * n),
+            buf.add(cols[2] * n),
+            buf.add(cols[3] * n),
+        ];
+        let va = [
+            _mm256_set1_pd(alpha[0]),
+            _mm256_set1_pd(alpha[1]),
+            _mm256_set1_pd(alpha[2]),
+            _mm256_set1_pd(alpha[3]),
+        ];
+        let mut k = 0;
+        while k + 4 <= n {
+            let xv = _mm256_loadu_pd(px.add(k));
+            for j in 0..4 {
+                let y = _mm256_fmadd_pd(va[j], xv, _mm256_loadu_pd(p[j].add(k)));
+                _mm256_storeu_pd(p[j].add(k), y);
+            }
+            k += 4;
+        }
+        while k < n {
+            let xk = *px.add(k);
+            for j in 0..4 {
+                *p[j].add(k) = alpha[j].mul_add(xk, *p[j].add(k));
+            }
             k += 1;
         }
     }
@@ -563,6 +623,28 @@ mod tests {
         let ftf = matmul(&transpose(&f, n), &f, n);
         for (x, y) in rtr.iter().zip(&ftf) {
             assert!((x - y).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn four_column_axpy_equals_four_axpys_bitwise() {
+        // Lengths around the 4- and 8-wide blocks; columns out of order.
+        for n in [1usize, 3, 4, 7, 8, 13, 105] {
+            let x: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin() * 1e3).collect();
+            let buf0: Vec<f64> = (0..6 * n).map(|i| (i as f64 * 0.11).cos()).collect();
+            let alpha = [0.3, -1.7e-3, 2.5, -0.9];
+            let cols = [4, 1, 5, 2];
+            let mut fused = buf0.clone();
+            axpy_cols4(alpha, &x, &mut fused, cols);
+            let mut single = buf0.clone();
+            for (a, c) in alpha.iter().zip(cols) {
+                axpy(*a, &x, &mut single[c * n..(c + 1) * n]);
+            }
+            assert!(fused
+                .iter()
+                .zip(&single)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
+            assert!(fused[..n] == buf0[..n] && fused[3 * n..4 * n] == buf0[3 * n..4 * n]);
         }
     }
 

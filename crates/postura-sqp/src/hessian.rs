@@ -432,7 +432,8 @@ impl QuasiNewton {
                 *v -= f * si;
             }
         }
-        self.inverse_valid = self.inverse.iter().all(|v| v.is_finite());
+        // A branch-free scan (it vectorizes; `all` stops early but does not).
+        self.inverse_valid = self.inverse.iter().fold(true, |ok, v| ok & v.is_finite());
     }
 
     /// J with J Jᵀ = H⁻¹ for the current grouped approximation, when it is kept.

@@ -28,9 +28,9 @@ pub struct FallbackSolver {
 impl FallbackSolver {
     /// A solver for `attempts` (at least one settings; each is checked when its solve
     /// runs, an invalid one giving [`Status::BadProblem`] naming the field).
-    pub fn new(attempts: Vec<SqpSettings>) -> Result<Self, String> {
+    pub fn new(attempts: Vec<SqpSettings>) -> Result<Self, NoSettings> {
         if attempts.is_empty() {
-            return Err("a fallback solver needs at least one settings".into());
+            return Err(NoSettings);
         }
         Ok(Self {
             solvers: attempts.into_iter().map(SqpSolver::new).collect(),
@@ -80,6 +80,11 @@ impl FallbackSolver {
         total.finish(r, failed)
     }
 }
+
+/// [`FallbackSolver::new`] was given an empty list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("a fallback solver needs at least one settings")]
+pub struct NoSettings;
 
 /// Whether failed result `a` has a better point than `b`: smaller largest violation
 /// (NaN counts as worst), then smaller cost.

@@ -54,7 +54,7 @@ mod solver;
 pub use bunch_kaufman::{regularized_factor, BunchKaufman};
 pub use check::{check_function_derivatives, DerivativeReport};
 pub use error::ProblemError;
-pub use fallback::FallbackSolver;
+pub use fallback::{FallbackSolver, NoSettings};
 pub use filter::Filter;
 pub use linear::LinearFunction;
 pub use problem::{

@@ -1012,7 +1012,7 @@ fn fallback_solver_retries_from_the_initial_point_and_sums_its_attempts() {
         ..SqpSettings::default()
     };
     let full = SqpSettings::default();
-    assert!(FallbackSolver::new(Vec::new()).is_err());
+    assert!(matches!(FallbackSolver::new(Vec::new()), Err(NoSettings)));
 
     // The same two solves run one by one.
     let first = SqpSolver::new(starved.clone()).solve(&mut problem);

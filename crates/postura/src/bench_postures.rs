@@ -1117,7 +1117,8 @@ pub fn run_problem(
         for a in &mut attempts {
             a.record_log = trace;
         }
-        let mut solver = FallbackSolver::new(attempts).map_err(|e| invalid("hessian", e))?;
+        let mut solver =
+            FallbackSolver::new(attempts).map_err(|e| invalid("hessian", e.to_string()))?;
         for &f in fractions {
             let q = start_configuration(&robot.model, &p.q_star, &p.q0, f);
             x[..n].copy_from_slice(&q);

@@ -159,15 +159,7 @@ fn inverse_factor_input_gives_the_same_solutions_and_diagnoses() {
         random_sparse_qp(&mut rng, 15, 30, 3),
     ];
     // An infeasible one: rows 0 and 2 cannot be met within the bounds.
-    cases.push(OwnedQp {
-        h: DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]),
-        g: vec![0.3, -0.2],
-        a: DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, -1.0]),
-        l: vec![2.0, -INF, -INF, -10.0],
-        u: vec![INF, 5.0, -3.0, 10.0],
-        zl: vec![-1.0; 2],
-        zu: vec![1.0; 2],
-    });
+    cases.push(rows_against_bounds_qp());
     for (c, qp) in cases.iter().enumerate() {
         let reference = solve(qp);
         let n = qp.n();
@@ -606,11 +598,10 @@ fn consistent_redundant_equalities_are_accepted() {
     assert!(!inf.lower.is_empty() || !inf.upper.is_empty());
 }
 
-#[test]
-fn infeasible_rows_against_bounds_are_diagnosed() {
-    // Bounds |z| ≤ 1 held hard. Row 0: z0 ≥ 2 (lower cannot be met). Row 1: z0 + z1 ≤ 5 (fine).
-    // Row 2: z1 ≤ −3 (upper cannot be met). Row 3: −10 ≤ z0 − z1 ≤ 10 (fine).
-    let qp = OwnedQp {
+/// Bounds |z| ≤ 1 held hard. Row 0: z0 ≥ 2 (lower cannot be met). Row 1: z0 + z1 ≤ 5 (fine).
+/// Row 2: z1 ≤ −3 (upper cannot be met). Row 3: −10 ≤ z0 − z1 ≤ 10 (fine).
+fn rows_against_bounds_qp() -> OwnedQp {
+    OwnedQp {
         h: DMatrix::from_row_slice(2, 2, &[2.0, 0.5, 0.5, 1.0]),
         g: vec![0.3, -0.2],
         a: DMatrix::from_row_slice(4, 2, &[1.0, 0.0, 1.0, 1.0, 0.0, 1.0, 1.0, -1.0]),
@@ -618,7 +609,12 @@ fn infeasible_rows_against_bounds_are_diagnosed() {
         u: vec![INF, 5.0, -3.0, 10.0],
         zl: vec![-1.0; 2],
         zu: vec![1.0; 2],
-    };
+    }
+}
+
+#[test]
+fn infeasible_rows_against_bounds_are_diagnosed() {
+    let qp = rows_against_bounds_qp();
     let sol = solve(&qp);
     assert_eq!(sol.status, QpStatus::Infeasible);
     let inf = sol.infeasibility.as_ref().expect("diagnosis");

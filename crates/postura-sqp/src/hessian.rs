@@ -315,7 +315,11 @@ impl QuasiNewton {
                     && self.kind != HessianUpdate::Sr1
                     && self.diag0.iter().all(|d| d.is_finite() && *d > 0.0);
                 if self.inverse_valid {
-                    self.inverse = DMatrix::zeros(self.n, self.n);
+                    if self.inverse.nrows() == self.n {
+                        self.inverse.as_mut_slice().fill(0.0);
+                    } else {
+                        self.inverse = DMatrix::zeros(self.n, self.n);
+                    }
                     for i in 0..self.n {
                         self.inverse[(i, i)] = 1.0 / self.diag0[i].sqrt();
                     }

@@ -74,6 +74,12 @@ pub enum ConvexShape {
 }
 
 impl ConvexShape {
+    /// The convex hull of a point set, or `None` when the points span no volume.
+    pub fn hull(points: &[Vector3<f64>]) -> Option<ConvexShape> {
+        let pts: Vec<PVec> = points.iter().map(|p| PVec::new(p.x, p.y, p.z)).collect();
+        ConvexPolyhedron::from_convex_hull(&pts).map(|h| ConvexShape::Hull(Arc::new(h)))
+    }
+
     /// Calls `f` with the parry3d view of the shape (built on the stack: no allocation).
     fn with_parry<R>(&self, f: impl FnOnce(&dyn Shape) -> R) -> R {
         match self {

@@ -78,7 +78,7 @@ pub struct SqpSettings {
     /// Minimum radius ρ_min, default 1e-8.
     pub rho_min: f64,
     /// Maximum radius ρ_max, default 2 (the posture generator uses 4, measured there:
-    /// `postura::posture::posture_solver_settings`).
+    /// `postura_posture::posture_solver_settings`).
     pub rho_max: f64,
     /// Filter margin γ (Sec. III-B), default 1e-5.
     pub filter_margin: f64,

@@ -1,12 +1,5 @@
-//! Postura: multi-contact posture generation by constrained optimization on manifolds
-//! (after Brossette, Escande, Kheddar, IEEE T-RO 2018).
-//!
-//! This crate holds the command-line interface and the benchmarks; the layers below
-//! are the crates `postura-manifold`, `postura-qp`, `postura-sqp` and `postura-robot`.
+//! The `postura` command-line program: a thin layer of argument parsing over the posture
+//! library (`postura-posture`), the benchmarks (`postura-bench`), the robot layer
+//! (`postura-robot`) and the AMPL interface (`postura-nl`).
 
-pub mod bench_postures;
 pub mod cli;
-pub mod cubes;
-pub mod plot;
-pub mod posture;
-pub mod shared;

@@ -2,7 +2,7 @@
 //! summaries and the export round trip, on the built-in humanoid (small sets: debug
 //! builds are slow); Talos and G1 loading when ../shared is present.
 
-use postura::bench_postures::*;
+use postura_bench::bench_postures::*;
 use postura_robot::Data;
 use postura_sqp::SqpSolver;
 
@@ -281,7 +281,7 @@ fn benchmark_is_deterministic_summarized_and_exported() {
 
 #[test]
 fn talos_and_g1_effectors_and_sampling() {
-    let Some(shared) = postura::shared::shared_dir() else {
+    let Some(shared) = postura_bench::shared::shared_dir() else {
         eprintln!("skipping: ../shared not found (set POSTURA_SHARED)");
         return;
     };

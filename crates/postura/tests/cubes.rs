@@ -2,7 +2,7 @@
 
 use clap::Parser;
 use postura::cli::bench_cubes;
-use postura::cubes::{
+use postura_bench::cubes::{
     self, check_feasibility, CubeAboveFixedPlane, CubeAboveVariablePlane, CubeSet, Formulation,
     Plane, QuaternionCubeAboveFixedPlane, QuaternionCubeAboveVariablePlane, RawPoint, RawRotation,
     SquaredNorm, SumOfHeights,
@@ -14,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 
 fn cubes_file(n: usize) -> Option<PathBuf> {
-    let dir = postura::shared::shared_dir()?;
+    let dir = postura_bench::shared::shared_dir()?;
     let p = dir.join(format!("bench/cubes/cubes_{n}.json"));
     p.is_file().then_some(p)
 }
@@ -497,7 +497,7 @@ fn plot_draws_a_png_from_summaries() {
     let png = temp_path("fig8.png");
     let summaries = bench_cubes::read_summaries(&from).unwrap();
     assert_eq!(summaries.len(), 6);
-    bench_cubes::plot_fig8(&png, &summaries, true).unwrap();
+    postura_bench::cubes_plot::plot_fig8(&png, &summaries).unwrap();
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
 }

@@ -1,5 +1,5 @@
 //! `postura bench postures`: the posture generator's evaluation of the paper (Sec. VI-B,
-//! Fig. 9, Table I) on a humanoid; see [`crate::bench_postures`] for how problems and
+//! Fig. 9, Table I) on a humanoid; see [`postura_bench::bench_postures`] for how problems and
 //! starting points are generated.
 //!
 //! For each number of contacts, `--problems K` feasible problems are generated (in
@@ -7,14 +7,14 @@
 //! every fraction with every Hessian option (in parallel over problems, `--threads`
 //! workers; the solve wall time excludes problem construction). With `--json`, one JSON
 //! line per (contacts, fraction, Hessian option) goes to stdout
-//! ([`crate::bench_postures::BenchSummary`]); otherwise a table. A progress bar shows on
+//! ([`postura_bench::bench_postures::BenchSummary`]); otherwise a table. A progress bar shows on
 //! stderr when it is a terminal. Results are deterministic for a seed (times aside).
 
-use crate::bench_postures::{
+use anyhow::{bail, Context};
+use postura_bench::bench_postures::{
     generate_problems, plot_fig9, run_problems, summarize, table, BenchExport, BenchOptions,
     BenchRobot, CostChoice, Effectors, HessianOption, RunInfo, DEFAULT_ACTIVATION,
 };
-use anyhow::{bail, Context};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -126,7 +126,7 @@ fn resolve(p: &str) -> PathBuf {
     if given.exists() || p.starts_with("builtin:") {
         return given;
     }
-    match crate::shared::shared_dir() {
+    match postura_bench::shared::shared_dir() {
         Some(d) if d.join("robots").join(p).exists() => d.join("robots").join(p),
         _ => given,
     }

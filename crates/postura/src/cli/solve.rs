@@ -4,7 +4,7 @@
 //! with a hand on a wall). Exit codes: 0 converged, 1 the solver failed (status and
 //! message printed, the result file still written), 2 bad input (scenario errors name
 //! the file, line and field).
-use crate::posture::{
+use postura_posture::{
     load_scenario, parse_scenario, PostureSpec, ScenarioOptions, DEFAULT_SCENARIO,
 };
 use postura_sqp::{HessianMode, HessianUpdate};

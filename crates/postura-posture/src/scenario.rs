@@ -258,11 +258,7 @@ impl ScenarioOptions {
     pub fn resolve(explicit: Option<PathBuf>) -> Self {
         let root = explicit
             .or_else(|| std::env::var_os("POSTURA_ROBOTS").map(PathBuf::from))
-            .or_else(|| {
-                crate::shared::shared_dir()
-                    .map(|d| d.join("robots"))
-                    .filter(|d| d.is_dir())
-            });
+            .or_else(|| Some(postura_robot::shared_dir().join("robots")).filter(|d| d.is_dir()));
         Self { robots_root: root }
     }
 }
@@ -672,15 +668,8 @@ pub fn parse_scenario(
                         )
                     }
                 };
-                let pp: Vec<parry3d_f64::math::Vector> = pts
-                    .iter()
-                    .map(|p| parry3d_f64::math::Vector::new(p.x, p.y, p.z))
-                    .collect();
-                match parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&pp) {
-                    Some(h) => solid(
-                        ConvexShape::Hull(Arc::new(h)),
-                        o.center.map(v).unwrap_or_else(Vector3::zeros),
-                    ),
+                match ConvexShape::hull(&pts) {
+                    Some(h) => solid(h, o.center.map(v).unwrap_or_else(Vector3::zeros)),
                     None => {
                         return ctx.err(
                             at,

@@ -3,27 +3,30 @@
 //! ([`parse_scenario`]) — and get a feasible static posture with its contact forces.
 //!
 //! ```no_run
-//! use postura::posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
+//! use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
 //! let spec = parse_scenario(DEFAULT_SCENARIO, "default", &ScenarioOptions::default()).unwrap();
 //! let mut problem = spec.build().unwrap();
 //! let solution = problem.solve();
 //! println!("{}", solution.summary());
 //! ```
 
+pub mod build;
 pub mod functions;
 pub mod problem;
 pub mod scenario;
+pub mod solution;
 pub mod state;
 
+pub use build::PostureProblem;
 pub use functions::Plane;
 pub use problem::{
-    ConeModel, ContactGeometry, ContactSpec, ContactWrench, CostSpec, EnvObject, EnvShape,
-    PostureError, PostureProblem, PostureSolution, PostureSpec, RobotPosture, RobotSpec, Support,
-    TaskSpec, WrenchModel, FORCE_INITIAL_CURVATURE,
+    ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, PostureError,
+    PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel, FORCE_INITIAL_CURVATURE,
 };
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
+pub use solution::{ContactWrench, PostureSolution, RobotPosture};
 
 /// μ_min of the main-phase Hessian regularization in the posture generator (Sec. III-D;
 /// the solver's default is 1e-6, kept in restoration): the eigenvalues below 3e-5 times the

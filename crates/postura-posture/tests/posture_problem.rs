@@ -2,8 +2,8 @@
 //! manifold retraction (every constraint and cost, robot and force columns), scenario
 //! errors naming file, line and field, and the Rust builder API.
 use nalgebra::DMatrix;
-use postura::posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
 use postura_manifold::Manifold;
+use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
 
 /// Checks the whole problem's Jacobian and gradient at a perturbed initial point.
 fn check_problem_derivatives(text: &str) {
@@ -221,7 +221,7 @@ fn scenario_errors_name_file_line_and_field() {
 #[test]
 fn solver_section_overrides_the_posture_defaults() {
     let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
-    let defaults = postura::posture::posture_solver_settings();
+    let defaults = postura_posture::posture_solver_settings();
     let spec = parse_scenario(base, "s.toml", &ScenarioOptions::default()).unwrap();
     assert!(spec.settings.resume_restoration && spec.settings.cautious_growth);
     assert_eq!(
@@ -238,7 +238,7 @@ fn solver_section_overrides_the_posture_defaults() {
     let e = error_of(&format!("[solver]\nelastic_regularization = -1.0\n{base}"));
     assert!(e.contains("solver.elastic_regularization"), "{e}");
     // The two regularization floors, main phase and restoration.
-    assert_eq!(defaults.mu_min, postura::posture::POSTURE_MU_MIN);
+    assert_eq!(defaults.mu_min, postura_posture::POSTURE_MU_MIN);
     assert_eq!(defaults.restoration_mu_min, 1e-6);
     let text = format!("[solver]\nmu_min = 1e-5\nrestoration_mu_min = 2e-6\n{base}");
     let spec = parse_scenario(&text, "s.toml", &ScenarioOptions::default()).unwrap();
@@ -257,7 +257,7 @@ fn solver_section_overrides_the_posture_defaults() {
 #[test]
 fn rust_builder_api_solves_a_two_foot_posture() {
     use nalgebra::{Matrix3, Vector3};
-    use postura::posture::*;
+    use postura_posture::*;
     use postura_robot::{humanoid, RootKind};
     use std::sync::Arc;
     let model = Arc::new(humanoid::model(RootKind::FreeFlyer).unwrap());
@@ -327,7 +327,7 @@ fn rust_builder_api_solves_a_two_foot_posture() {
 
 #[test]
 fn force_variables_start_at_the_force_curvature_unless_a_torque_cost_weighs_them() {
-    use postura::posture::{CostSpec, FORCE_INITIAL_CURVATURE};
+    use postura_posture::{CostSpec, FORCE_INITIAL_CURVATURE};
     let spec = parse_scenario(DEFAULT_SCENARIO, "d", &ScenarioOptions::default()).unwrap();
     assert!(!spec
         .costs
@@ -376,7 +376,7 @@ fn builder_rejects_bad_references() {
 
 #[test]
 fn scenario_fallbacks_default_to_the_wide_trust_region_retry_and_can_be_set() {
-    use postura::posture::{posture_fallback_settings, POSTURE_RETRY_RHO};
+    use postura_posture::{posture_fallback_settings, POSTURE_RETRY_RHO};
     let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
     let opts = ScenarioOptions::default();
     // Absent: one retry, the primary settings with the wide trust region.

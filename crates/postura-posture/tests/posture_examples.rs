@@ -5,7 +5,7 @@
 //! effort limits, joint limits, contact geometry by forward kinematics, friction cones,
 //! collision margins. The infeasible example fails with a clear status.
 use nalgebra::{Matrix3, Vector3};
-use postura::posture::{load_scenario, ScenarioOptions};
+use postura_posture::{load_scenario, ScenarioOptions};
 use postura_robot::{
     load_robot, CollisionModel, CollisionOptions, ConvexShape, Data, ExternalWrench, Model,
     RootKind,
@@ -530,5 +530,5 @@ fn infeasible_example_fails_with_a_clear_status() {
 #[test]
 fn default_scenario_is_the_wall_example() {
     let text = std::fs::read_to_string(examples_dir().join("humanoid_wall.toml")).unwrap();
-    assert_eq!(text, postura::posture::DEFAULT_SCENARIO);
+    assert_eq!(text, postura_posture::DEFAULT_SCENARIO);
 }

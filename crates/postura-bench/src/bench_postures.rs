@@ -25,7 +25,7 @@
 //! rectangle; 3 — plus the right gripper, fixed and bilateral with a 6-D wrench;
 //! 4 — plus the left gripper. Torque limits (3), joint limits (2), static equilibrium (6)
 //! and self-collision (4) are always on. Self-collision uses the posture generator's
-//! activation distance ([`crate::posture::RobotSpec::self_collision_activation`]): only
+//! activation distance ([`postura_posture::RobotSpec::self_collision_activation`]): only
 //! the shape pairs closer than it in `q_rand` are constrained (all pairs with
 //! `None`), which keeps the QP small; the pair set is part of the problem (exported).
 //! The cost is the distance of the joints to the reference posture plus a small
@@ -52,12 +52,12 @@
 //! fallback chain of them (`bfgs-self-scaled>sr1:individual`): a failed solve is solved
 //! again from the same starting point with the next variant.
 
-use crate::posture::{
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use postura_manifold::{so3_exp_matrix, so3_log_matrix};
+use postura_posture::{
     ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem, PostureSpec,
     RobotSpec, Support, WrenchModel,
 };
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_robot::{load_robot, CollisionModel, CollisionOptions, Data, Model, RootKind};
 use postura_sqp::{FallbackSolver, HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
 use rand::{Rng, SeedableRng};
@@ -710,7 +710,7 @@ impl HessianVariant {
             restoration_hessian_update: self.update,
             restoration_hessian_mode: self.restoration_mode,
             record_log: false,
-            ..crate::posture::posture_solver_settings()
+            ..postura_posture::posture_solver_settings()
         };
         if let Some(m) = max_iterations {
             s.max_iterations = m;

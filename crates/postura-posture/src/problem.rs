@@ -1,0 +1,292 @@
+//! The problem generator (paper Sec. IV-C): robots, environment, contacts, tasks and
+//! costs described as plain Rust values ([`PostureSpec`]), turned into an SQP problem on
+//! the product manifold of all their variables ([`crate::build`]), solved, and read back as
+//! a [`crate::PostureSolution`].
+//!
+//! Each free-flyer robot brings R^3 × SO(3) × R^nq (base translation, base rotation,
+//! joints with their limits (2) as exact simple bounds), a fixed-base robot R^nq; each
+//! contact brings its wrench variable (R^3 per contact point — the corners of a foot
+//! sole — or R^6 for a force and couple). The functions are plugged into the product
+//! manifold by the SQP's automatic mapping.
+
+use super::functions::*;
+use nalgebra::{Matrix3, Vector3};
+use postura_robot::{CollisionModel, Model, WorldShape};
+use postura_sqp::SqpSettings;
+use std::sync::Arc;
+
+/// Relative initial curvature of the contact-force variables (Sec. III-D's initial
+/// quasi-Newton approximation), against 1 for the joints and the base. The forces enter
+/// every constraint linearly and the cost only through a small regularization, so the
+/// Lagrangian is nearly flat along them (internal forces between contacts above all);
+/// starting BFGS at unit curvature there makes it crawl for tens of iterations near the
+/// solution. Measured on `bench postures` (4 contacts, 100 problems, seed 1, from n = 0.2):
+/// Talos BFGS median 58 → 20 iterations, G1 62 → 20; 0.003–0.01 all do about as well,
+/// 0.001 and below lose the Talos gain. Not used when the cost has a torque term, which
+/// weighs the forces through Jᵀf (the `g1_standing` example: 38 → 43 iterations with it).
+pub const FORCE_INITIAL_CURVATURE: f64 = 0.005;
+
+/// Errors of the problem generator: each names the offending item.
+#[derive(Debug, thiserror::Error)]
+pub enum PostureError {
+    /// A reference to something that does not exist or a value out of its domain.
+    #[error("{item}: {message}")]
+    Invalid {
+        /// The item (e.g. `contact 'left_foot'`).
+        item: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The robot layer refused an input.
+    #[error("{item}: {source}")]
+    Robot {
+        /// The item.
+        item: String,
+        /// The robot error.
+        #[source]
+        source: postura_robot::RobotError,
+    },
+    /// The SQP problem builder refused an input.
+    #[error("{item}: {source}")]
+    Problem {
+        /// The item.
+        item: String,
+        /// The problem error.
+        #[source]
+        source: postura_sqp::ProblemError,
+    },
+}
+
+pub(crate) fn invalid(item: impl Into<String>, message: impl Into<String>) -> PostureError {
+    PostureError::Invalid {
+        item: item.into(),
+        message: message.into(),
+    }
+}
+
+/// A robot of the problem.
+#[derive(Debug, Clone)]
+pub struct RobotSpec {
+    /// Name used in results and references.
+    pub name: String,
+    /// The robot as given (URDF path or `builtin:humanoid`), echoed in results.
+    pub source: String,
+    /// The model (free-flyer or fixed base).
+    pub model: Arc<Model>,
+    /// Initial configuration.
+    pub initial: Vec<f64>,
+    /// Whether the base placement of `initial` was given (otherwise it is lowered onto
+    /// the planar contacts' surfaces).
+    pub initial_base_given: bool,
+    /// Torque limits (3) from the effort limits.
+    pub torque_limits: bool,
+    /// Self-collision (4) with this threshold ε.
+    pub self_collision: Option<f64>,
+    /// Keep only the self-collision pairs closer than this at the initial posture
+    /// (`None`: all pairs). A speed option for postures near the initial one: pairs
+    /// farther apart are not constrained.
+    pub self_collision_activation: Option<f64>,
+    /// Collision shapes (built from the model when `None` and needed).
+    pub collision: Option<Arc<CollisionModel>>,
+}
+
+/// Shape of an environment object.
+#[derive(Debug, Clone)]
+pub enum EnvShape {
+    /// A plane (optionally a bounded rectangle) — a contact surface and, for collision,
+    /// the half-space behind it.
+    Plane(Plane),
+    /// A convex solid.
+    Solid(WorldShape),
+}
+
+/// An object of the environment.
+#[derive(Debug, Clone)]
+pub struct EnvObject {
+    /// Name.
+    pub name: String,
+    /// Shape and placement.
+    pub shape: EnvShape,
+    /// Environment collision (5) of every robot shape with this object, threshold ε;
+    /// `None` for no collision constraint.
+    pub collision_margin: Option<f64>,
+    /// (robot, link) pairs excluded from collision with this object (besides the links
+    /// in contact with it, always excluded).
+    pub ignore: Vec<(usize, usize)>,
+}
+
+/// Friction cone model (7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConeModel {
+    /// The exact cone as smooth inequalities.
+    Exact,
+    /// The inscribed linearized pyramid with this many faces.
+    Pyramid(usize),
+}
+
+/// Where the contact force acts and how it is constrained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Support {
+    /// The force pushes along `normal` (world) only (n·f ≥ 0), with friction `(μ, model)`
+    /// if given.
+    Unilateral {
+        /// Unit normal pointing into the robot (world).
+        normal: Vector3<f64>,
+        /// Friction coefficient and cone model.
+        friction: Option<(f64, ConeModel)>,
+    },
+    /// Any force (and couple, for a 6-D wrench): a grasp.
+    Bilateral,
+}
+
+/// Geometry of a contact.
+#[derive(Debug, Clone)]
+pub enum ContactGeometry {
+    /// Planar contact (25) on a plane environment object; its corners inside the
+    /// surface when it is bounded.
+    Planar {
+        /// Index of the environment object.
+        surface: usize,
+    },
+    /// The contact point on a plane environment object (inside it when bounded).
+    PointOnPlane {
+        /// Index of the environment object.
+        surface: usize,
+    },
+    /// The contact frame at a world placement (position, and orientation if given).
+    Fixed {
+        /// Target position (world).
+        position: Vector3<f64>,
+        /// Target rotation (world), if the orientation is fixed too.
+        rotation: Option<Matrix3<f64>>,
+    },
+}
+
+/// The wrench variable of a contact.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WrenchModel {
+    /// One point force (R^3) per corner, corners given in the contact frame.
+    Corners(Vec<Vector3<f64>>),
+    /// One force (R^3) at the contact point.
+    Force,
+    /// A force and a couple (R^6) at the contact point.
+    Wrench,
+}
+
+/// A contact between a robot link and the environment.
+#[derive(Debug, Clone)]
+pub struct ContactSpec {
+    /// Name.
+    pub name: String,
+    /// Robot index.
+    pub robot: usize,
+    /// Link index in the robot's model.
+    pub link: usize,
+    /// Contact frame in the link frame: rotation and origin.
+    pub frame: (Matrix3<f64>, Vector3<f64>),
+    /// Geometry constraint.
+    pub geometry: ContactGeometry,
+    /// Wrench variable.
+    pub wrench: WrenchModel,
+    /// Unilateral (with friction) or bilateral.
+    pub support: Support,
+}
+
+/// A task (constraint) on a robot.
+#[derive(Debug, Clone)]
+pub enum TaskSpec {
+    /// Frame position on the selected world axes (and/or orientation) equal to a target.
+    Frame {
+        /// Robot index.
+        robot: usize,
+        /// Link index.
+        link: usize,
+        /// Frame in the link: rotation and origin.
+        frame: (Matrix3<f64>, Vector3<f64>),
+        /// Target position and the axes it constrains.
+        position: Option<(Vector3<f64>, [bool; 3])>,
+        /// Target rotation.
+        rotation: Option<Matrix3<f64>>,
+    },
+    /// Centre of mass within `[lower, upper]` on each axis (equal bounds for a target,
+    /// ±∞ for a free axis).
+    Com {
+        /// Robot index.
+        robot: usize,
+        /// Lower bounds (world).
+        lower: [f64; 3],
+        /// Upper bounds (world).
+        upper: [f64; 3],
+    },
+    /// Gaze: the target point on the optical axis (z of the frame) of a camera frame.
+    Gaze {
+        /// Robot index.
+        robot: usize,
+        /// Link index.
+        link: usize,
+        /// Camera frame in the link (its z is the optical axis).
+        frame: (Matrix3<f64>, Vector3<f64>),
+        /// Point to look at (world).
+        target: Vector3<f64>,
+    },
+}
+
+/// A cost term; the cost is their sum.
+#[derive(Debug, Clone)]
+pub enum CostSpec {
+    /// Distance to a reference configuration (joints; base with `base_weight`).
+    Posture {
+        /// Robot index.
+        robot: usize,
+        /// Weight on the joints.
+        weight: f64,
+        /// Weight on the base placement.
+        base_weight: f64,
+        /// Reference configuration (full).
+        reference: Vec<f64>,
+    },
+    /// Sum of squared contact forces, all contacts.
+    Forces {
+        /// Weight.
+        weight: f64,
+    },
+    /// Sum of squared joint torques divided by their effort limits.
+    Torques {
+        /// Robot index.
+        robot: usize,
+        /// Weight.
+        weight: f64,
+    },
+    /// Desired force (34) on a contact.
+    DesiredForce {
+        /// Contact index.
+        contact: usize,
+        /// Direction d (world).
+        direction: Vector3<f64>,
+        /// Desired value ξ_d (N).
+        value: f64,
+        /// Weight.
+        weight: f64,
+    },
+}
+
+/// The whole description of a posture problem.
+#[derive(Debug, Clone, Default)]
+pub struct PostureSpec {
+    /// Robots.
+    pub robots: Vec<RobotSpec>,
+    /// Environment objects.
+    pub environment: Vec<EnvObject>,
+    /// Contacts.
+    pub contacts: Vec<ContactSpec>,
+    /// Tasks.
+    pub tasks: Vec<TaskSpec>,
+    /// Costs.
+    pub costs: Vec<CostSpec>,
+    /// Solver settings.
+    pub settings: SqpSettings,
+    /// Settings tried in turn, from the same initial point, when a solve with `settings`
+    /// fails ([`postura_sqp::FallbackSolver`]); scenarios default to
+    /// [`super::posture_fallback_settings`], an empty list solves once.
+    pub fallbacks: Vec<SqpSettings>,
+}

@@ -1,0 +1,339 @@
+//! The solution of a posture problem: each robot's posture and each contact's wrench,
+//! read from the solver's result, with its result JSON (docs/formats.md, "Posture result")
+//! and a one-screen summary.
+
+use super::build::*;
+use super::problem::*;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use postura_sqp::{SolveResult, Status};
+
+/// The wrench of a contact at the solution (world, exerted on the robot).
+#[derive(Debug, Clone)]
+pub struct ContactWrench {
+    /// Contact name.
+    pub name: String,
+    /// Robot name.
+    pub robot: String,
+    /// Link name.
+    pub link: String,
+    /// Contact frame origin (world).
+    pub point_world: Vector3<f64>,
+    /// Total force (world).
+    pub force_world: Vector3<f64>,
+    /// Couple about `point_world` (world).
+    pub torque_world: Vector3<f64>,
+    /// Normal for unilateral contacts.
+    pub normal_world: Option<Vector3<f64>>,
+    /// Friction coefficient where friction applies.
+    pub friction_coefficient: Option<f64>,
+    /// Point forces of a corner (or single-force) contact: (point, force), world.
+    pub point_forces: Vec<(Vector3<f64>, Vector3<f64>)>,
+}
+
+/// The posture of a robot at the solution.
+#[derive(Debug, Clone)]
+pub struct RobotPosture {
+    /// Robot name.
+    pub name: String,
+    /// Robot as given.
+    pub source: String,
+    /// Fixed base.
+    pub fixed_base: bool,
+    /// Base translation (world).
+    pub translation: Vector3<f64>,
+    /// Base rotation quaternion (w, x, y, z).
+    pub rotation_wxyz: [f64; 4],
+    /// Joint values, in model order, with names.
+    pub joints: Vec<(String, f64)>,
+    /// The full configuration.
+    pub configuration: Vec<f64>,
+}
+
+/// A solved (or failed) posture problem.
+#[derive(Debug, Clone)]
+pub struct PostureSolution {
+    /// Termination status.
+    pub status: Status,
+    /// The solver's message.
+    pub message: String,
+    /// Iterations (main + restoration).
+    pub iterations: usize,
+    /// Wall time of the solve (s).
+    pub solve_time_s: f64,
+    /// Gravity (world).
+    pub gravity: Vector3<f64>,
+    /// Robots.
+    pub robots: Vec<RobotPosture>,
+    /// Contacts.
+    pub contacts: Vec<ContactWrench>,
+    /// Largest constraint violation.
+    pub max_constraint_violation: f64,
+    /// Final cost.
+    pub cost: f64,
+    /// Name of the most violated constraint block when not converged.
+    pub worst_constraint: Option<String>,
+    /// Statuses of the failed attempts when fallback settings were tried, in order (empty
+    /// when the first solve converged).
+    pub failed_attempts: Vec<Status>,
+}
+
+fn quat_wxyz(r: &Matrix3<f64>) -> [f64; 4] {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    [q.w, q.i, q.j, q.k]
+}
+
+impl PostureProblem {
+    /// Reads robots' postures and contact wrenches from a solver result.
+    pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
+        let x = &r.x;
+        let mut robots = Vec::new();
+        let mut configs = Vec::new();
+        for (ri, rs) in self.spec.robots.iter().enumerate() {
+            let rv = &self.robot_vars[ri];
+            let mut cfg = Vec::with_capacity(rs.model.repr_size());
+            for v in &rv.vars {
+                cfg.extend_from_slice(self.problem.variable_value(x, *v));
+            }
+            let (t, q) = if rs.model.is_free_flyer() {
+                (
+                    Vector3::new(cfg[0], cfg[1], cfg[2]),
+                    quat_wxyz(&Matrix3::from_column_slice(&cfg[3..12])),
+                )
+            } else {
+                (Vector3::zeros(), [1.0, 0.0, 0.0, 0.0])
+            };
+            let off = rs.model.base_repr();
+            let joints = rs
+                .model
+                .joints()
+                .iter()
+                .enumerate()
+                .map(|(j, info)| (info.name.clone(), cfg[off + j]))
+                .collect();
+            robots.push(RobotPosture {
+                name: rs.name.clone(),
+                source: rs.source.clone(),
+                fixed_base: !rs.model.is_free_flyer(),
+                translation: t,
+                rotation_wxyz: q,
+                joints,
+                configuration: cfg.clone(),
+            });
+            configs.push(cfg);
+        }
+        let mut contacts = Vec::new();
+        for (ci, c) in self.spec.contacts.iter().enumerate() {
+            let rs = &self.spec.robots[c.robot];
+            let mut data = postura_robot::Data::new(&rs.model);
+            let ok = rs
+                .model
+                .forward_kinematics(&mut data, &configs[c.robot])
+                .is_ok();
+            let (lr, lp) = if ok {
+                rs.model.link_placement(&data, c.link)
+            } else {
+                (Matrix3::identity(), Vector3::zeros())
+            };
+            let origin = lp + lr * c.frame.1;
+            let layout = self.spec.wrench_layout(c);
+            let f: Vec<f64> = self
+                .problem
+                .variable_value(x, self.force_vars[ci])
+                .iter()
+                .map(|v| v * layout.scale)
+                .collect();
+            let mut force = Vector3::zeros();
+            let mut torque = Vector3::zeros();
+            let mut point_forces = Vec::new();
+            if layout.with_couple {
+                force = Vector3::new(f[0], f[1], f[2]);
+                torque = Vector3::new(f[3], f[4], f[5]);
+            } else {
+                for (k, p) in layout.points.iter().enumerate() {
+                    let pw = lp + lr * p;
+                    let fk = Vector3::new(f[3 * k], f[3 * k + 1], f[3 * k + 2]);
+                    force += fk;
+                    torque += (pw - origin).cross(&fk);
+                    point_forces.push((pw, fk));
+                }
+            }
+            let (normal, mu) = match c.support {
+                Support::Unilateral { normal, friction } => (
+                    Some(normal.normalize()),
+                    Some(friction.map_or(0.0, |(m, _)| m)),
+                ),
+                Support::Bilateral => (None, None),
+            };
+            contacts.push(ContactWrench {
+                name: c.name.clone(),
+                robot: rs.name.clone(),
+                link: rs.model.links()[c.link].name.clone(),
+                point_world: origin,
+                force_world: force,
+                torque_world: torque,
+                normal_world: normal,
+                friction_coefficient: mu,
+                point_forces,
+            });
+        }
+        let worst = if r.status.is_converged() {
+            None
+        } else {
+            let lo = self.problem.lower();
+            let hi = self.problem.upper();
+            let mut best = (0.0, None);
+            for (i, v) in r.constraint_values.iter().enumerate() {
+                let viol = (lo[i] - v).max(v - hi[i]).max(0.0);
+                if viol > best.0 || v.is_nan() {
+                    best = (if v.is_nan() { f64::INFINITY } else { viol }, Some(i));
+                }
+            }
+            best.1.and_then(|i| {
+                self.problem
+                    .constraint_name_of_row(i)
+                    .map(|s| s.to_string())
+            })
+        };
+        PostureSolution {
+            status: r.status,
+            message: r.message.clone(),
+            iterations: r.iterations,
+            solve_time_s: time,
+            gravity: self
+                .spec
+                .robots
+                .first()
+                .map_or(Vector3::new(0.0, 0.0, -9.81), |r| r.model.gravity()),
+            robots,
+            contacts,
+            max_constraint_violation: r.max_violation,
+            cost: r.cost,
+            worst_constraint: worst,
+            failed_attempts: r.failed_attempts.clone(),
+        }
+    }
+}
+
+impl PostureSolution {
+    /// The result JSON of ../shared/DESIGN.md ("Posture result"), with extensions:
+    /// `fixed_base`, `message`, `cost`, per-contact `name` and `point_forces`.
+    pub fn to_json(&self) -> serde_json::Value {
+        use serde_json::{json, Map, Value};
+        let robots: Vec<Value> = self
+            .robots
+            .iter()
+            .map(|r| {
+                let mut joints = Map::new();
+                for (n, v) in &r.joints {
+                    joints.insert(n.clone(), json!(v));
+                }
+                let mut o = Map::new();
+                o.insert("name".into(), json!(r.name));
+                o.insert("urdf".into(), json!(r.source));
+                if r.fixed_base {
+                    o.insert("fixed_base".into(), json!(true));
+                }
+                o.insert("base".into(), json!({"translation": r.translation.as_slice(), "rotation_wxyz": r.rotation_wxyz}));
+                o.insert("joints".into(), Value::Object(joints));
+                Value::Object(o)
+            })
+            .collect();
+        let contacts: Vec<Value> = self
+            .contacts
+            .iter()
+            .map(|c| {
+                let mut o = Map::new();
+                o.insert("name".into(), json!(c.name));
+                o.insert("robot".into(), json!(c.robot));
+                o.insert("link".into(), json!(c.link));
+                o.insert("point_world".into(), json!(c.point_world.as_slice()));
+                o.insert("force_world".into(), json!(c.force_world.as_slice()));
+                o.insert("torque_world".into(), json!(c.torque_world.as_slice()));
+                if let Some(n) = c.normal_world {
+                    o.insert("normal_world".into(), json!(n.as_slice()));
+                }
+                if let Some(mu) = c.friction_coefficient {
+                    o.insert("friction_coefficient".into(), json!(mu));
+                }
+                if !c.point_forces.is_empty() {
+                    let pts: Vec<Value> = c.point_forces.iter().map(|(p, f)| json!({"point_world": p.as_slice(), "force_world": f.as_slice()})).collect();
+                    o.insert("point_forces".into(), Value::Array(pts));
+                }
+                Value::Object(o)
+            })
+            .collect();
+        let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+        json!({
+            "status": self.status.as_str(),
+            "message": self.message,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time_s,
+            "failed_attempts": self.failed_attempts.iter().map(|s| s.as_str()).collect::<Vec<_>>(),
+            "gravity_world": self.gravity.as_slice(),
+            "robots": robots,
+            "contacts": contacts,
+            "max_constraint_violation": finite(self.max_constraint_violation),
+            "cost": finite(self.cost),
+        })
+    }
+
+    /// A short human-readable summary.
+    pub fn summary(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "status: {} ({} iterations, {:.1} ms, max violation {:.2e}, cost {:.4})",
+            self.status,
+            self.iterations,
+            self.solve_time_s * 1e3,
+            self.max_constraint_violation,
+            self.cost
+        );
+        if !self.failed_attempts.is_empty() {
+            let list: Vec<&str> = self.failed_attempts.iter().map(|s| s.as_str()).collect();
+            let _ = writeln!(
+                s,
+                "  attempts that failed (settings, then fallbacks): {} (iterations and time cover every attempt)",
+                list.join(", ")
+            );
+        }
+        if !self.status.is_converged() {
+            let _ = writeln!(s, "  {}", self.message);
+            if let Some(w) = &self.worst_constraint {
+                let _ = writeln!(s, "  most violated constraint: {w}");
+            }
+        }
+        for r in &self.robots {
+            if r.fixed_base {
+                let _ = writeln!(
+                    s,
+                    "robot {} (fixed base), {} joints",
+                    r.name,
+                    r.joints.len()
+                );
+            } else {
+                let t = r.translation;
+                let _ = writeln!(
+                    s,
+                    "robot {}: base at ({:.3}, {:.3}, {:.3}), {} joints",
+                    r.name,
+                    t.x,
+                    t.y,
+                    t.z,
+                    r.joints.len()
+                );
+            }
+        }
+        for c in &self.contacts {
+            let f = c.force_world;
+            let p = c.point_world;
+            let _ = writeln!(
+                s,
+                "contact {:<14} {:<18} at ({:.3}, {:.3}, {:.3}) force ({:8.2}, {:8.2}, {:8.2}) N",
+                c.name, c.link, p.x, p.y, p.z, f.x, f.y, f.z
+            );
+        }
+        s
+    }
+}

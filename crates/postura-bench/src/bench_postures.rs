@@ -55,8 +55,8 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_posture::{
-    ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem, PostureSpec,
-    RobotSpec, Support, WrenchModel,
+    ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem,
+    PostureSettings, PostureSpec, RobotSpec, Support, WrenchModel,
 };
 use postura_robot::{load_robot, CollisionModel, CollisionOptions, Data, Model, RootKind};
 use postura_sqp::{FallbackSolver, HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
@@ -710,7 +710,7 @@ impl HessianVariant {
             restoration_hessian_update: self.update,
             restoration_hessian_mode: self.restoration_mode,
             record_log: false,
-            ..postura_posture::posture_solver_settings()
+            ..postura_posture::PostureSettings::solver_defaults()
         };
         if let Some(m) = max_iterations {
             s.max_iterations = m;
@@ -893,9 +893,12 @@ pub fn problem_spec(
         contacts,
         tasks: Vec::new(),
         costs,
-        settings,
         // The benchmark runs its own chains (`HessianOption`).
-        fallbacks: Vec::new(),
+        settings: PostureSettings {
+            solver: settings,
+            fallbacks: Vec::new(),
+            ..PostureSettings::default()
+        },
     })
 }
 

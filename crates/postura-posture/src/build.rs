@@ -277,7 +277,7 @@ impl PostureSpec {
                 .map_err(pb(&item))?;
             b.set_typical_step(v, &vec![1.0; n]).map_err(pb(&item))?;
             if !torque_cost {
-                b.set_initial_curvature(v, &vec![FORCE_INITIAL_CURVATURE; n])
+                b.set_initial_curvature(v, &vec![spec.settings.force_initial_curvature; n])
                     .map_err(pb(&item))?;
             }
             force_vars.push(v);
@@ -714,10 +714,7 @@ impl PostureProblem {
     /// A solver for the spec's settings followed by its fallbacks (reuse it across solves
     /// to keep its workspaces).
     pub fn fallback_solver(&self) -> FallbackSolver {
-        let attempts = std::iter::once(&self.spec.settings)
-            .chain(&self.spec.fallbacks)
-            .cloned()
-            .collect();
+        let attempts = self.spec.settings.attempts().cloned().collect();
         FallbackSolver::new(attempts).expect("the primary settings are always there")
     }
 

@@ -10,21 +10,10 @@
 //! manifold by the SQP's automatic mapping.
 
 use super::functions::*;
+use crate::settings::PostureSettings;
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::{CollisionModel, Model, WorldShape};
-use postura_sqp::SqpSettings;
 use std::sync::Arc;
-
-/// Relative initial curvature of the contact-force variables (Sec. III-D's initial
-/// quasi-Newton approximation), against 1 for the joints and the base. The forces enter
-/// every constraint linearly and the cost only through a small regularization, so the
-/// Lagrangian is nearly flat along them (internal forces between contacts above all);
-/// starting BFGS at unit curvature there makes it crawl for tens of iterations near the
-/// solution. Measured on `bench postures` (4 contacts, 100 problems, seed 1, from n = 0.2):
-/// Talos BFGS median 58 → 20 iterations, G1 62 → 20; 0.003–0.01 all do about as well,
-/// 0.001 and below lose the Talos gain. Not used when the cost has a torque term, which
-/// weighs the forces through Jᵀf (the `g1_standing` example: 38 → 43 iterations with it).
-pub const FORCE_INITIAL_CURVATURE: f64 = 0.005;
 
 /// Errors of the problem generator: each names the offending item.
 #[derive(Debug, thiserror::Error)]
@@ -283,10 +272,6 @@ pub struct PostureSpec {
     pub tasks: Vec<TaskSpec>,
     /// Costs.
     pub costs: Vec<CostSpec>,
-    /// Solver settings.
-    pub settings: SqpSettings,
-    /// Settings tried in turn, from the same initial point, when a solve with `settings`
-    /// fails ([`postura_sqp::FallbackSolver`]); scenarios default to
-    /// [`super::posture_fallback_settings`], an empty list solves once.
-    pub fallbacks: Vec<SqpSettings>,
+    /// Solver settings, retries and variable scaling.
+    pub settings: PostureSettings,
 }

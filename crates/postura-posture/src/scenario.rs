@@ -7,7 +7,7 @@
 //! ```toml
 //! gravity = [0, 0, -9.81]
 //!
-//! [solver]                         # SqpSettings overrides (defaults: posture_solver_settings)
+//! [solver]                         # SqpSettings overrides (defaults: PostureSettings::solver_defaults)
 //! max_iterations = 300
 //! hessian_update = "bfgs-self-scaled"   # "bfgs" | "bfgs-self-scaled" | "sr1"
 //! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
@@ -19,7 +19,7 @@
 //!
 //! [[solver.fallback]]              # tried in turn, from the same start, when a solve fails;
 //! rho_initial = 1000               # each starts from [solver] and overrides the same keys.
-//! rho_max = 1000                   # Absent: this one retry (posture_fallback_settings);
+//! rho_max = 1000                   # Absent: this one retry (PostureSettings::wide_trust_region_retry);
 //!                                  # `fallback = []` in [solver] solves once.
 //!
 //! [[robot]]
@@ -64,6 +64,7 @@
 
 use super::functions::Plane;
 use super::problem::*;
+use super::settings::PostureSettings;
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::{load_robot, ConvexShape, Model, RootKind, WorldShape};
 use postura_sqp::{HessianMode, HessianUpdate, SqpSettings};
@@ -344,11 +345,11 @@ pub fn parse_scenario(
     let settings = solver_settings(
         &ctx,
         &doc.solver,
-        super::posture_solver_settings(),
+        PostureSettings::solver_defaults(),
         "solver",
     )?;
     let fallbacks = match &doc.solver.fallback {
-        None => super::posture_fallback_settings(&settings),
+        None => vec![PostureSettings::wide_trust_region_retry(&settings)],
         Some(list) => {
             let mut out = Vec::with_capacity(list.len());
             for (k, f) in list.iter().enumerate() {
@@ -366,8 +367,11 @@ pub fn parse_scenario(
         }
     };
     let mut spec = PostureSpec {
-        settings,
-        fallbacks,
+        settings: PostureSettings {
+            solver: settings,
+            fallbacks,
+            ..PostureSettings::default()
+        },
         ..PostureSpec::default()
     };
     if doc.robot.is_empty() {

@@ -221,29 +221,29 @@ fn scenario_errors_name_file_line_and_field() {
 #[test]
 fn solver_section_overrides_the_posture_defaults() {
     let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
-    let defaults = postura_posture::posture_solver_settings();
+    let defaults = postura_posture::PostureSettings::solver_defaults();
     let spec = parse_scenario(base, "s.toml", &ScenarioOptions::default()).unwrap();
-    assert!(spec.settings.resume_restoration && spec.settings.cautious_growth);
+    assert!(spec.settings.solver.resume_restoration && spec.settings.solver.cautious_growth);
     assert_eq!(
-        spec.settings.qp.elastic_regularization,
+        spec.settings.solver.qp.elastic_regularization,
         defaults.qp.elastic_regularization
     );
     let text = format!(
         "[solver]\nresume_restoration = false\ncautious_growth = false\nelastic_regularization = 0.5\nrho_initial = 0.5\n{base}"
     );
     let spec = parse_scenario(&text, "s.toml", &ScenarioOptions::default()).unwrap();
-    assert!(!spec.settings.resume_restoration && !spec.settings.cautious_growth);
-    assert_eq!(spec.settings.qp.elastic_regularization, 0.5);
-    assert_eq!(spec.settings.rho_initial, 0.5);
+    assert!(!spec.settings.solver.resume_restoration && !spec.settings.solver.cautious_growth);
+    assert_eq!(spec.settings.solver.qp.elastic_regularization, 0.5);
+    assert_eq!(spec.settings.solver.rho_initial, 0.5);
     let e = error_of(&format!("[solver]\nelastic_regularization = -1.0\n{base}"));
     assert!(e.contains("solver.elastic_regularization"), "{e}");
     // The two regularization floors, main phase and restoration.
-    assert_eq!(defaults.mu_min, postura_posture::POSTURE_MU_MIN);
+    assert_eq!(defaults.mu_min, postura_posture::PostureSettings::MU_MIN);
     assert_eq!(defaults.restoration_mu_min, 1e-6);
     let text = format!("[solver]\nmu_min = 1e-5\nrestoration_mu_min = 2e-6\n{base}");
     let spec = parse_scenario(&text, "s.toml", &ScenarioOptions::default()).unwrap();
-    assert_eq!(spec.settings.mu_min, 1e-5);
-    assert_eq!(spec.settings.restoration_mu_min, 2e-6);
+    assert_eq!(spec.settings.solver.mu_min, 1e-5);
+    assert_eq!(spec.settings.solver.restoration_mu_min, 2e-6);
     let e = error_of(&format!("[solver]\nrestoration_mu_min = 0.0\n{base}"));
     assert!(e.contains("solver.restoration_mu_min"), "{e}");
     // Settings valid one by one but not together are reported too, naming the section.
@@ -327,7 +327,7 @@ fn rust_builder_api_solves_a_two_foot_posture() {
 
 #[test]
 fn force_variables_start_at_the_force_curvature_unless_a_torque_cost_weighs_them() {
-    use postura_posture::{CostSpec, FORCE_INITIAL_CURVATURE};
+    use postura_posture::{CostSpec, PostureSettings};
     let spec = parse_scenario(DEFAULT_SCENARIO, "d", &ScenarioOptions::default()).unwrap();
     assert!(!spec
         .costs
@@ -349,7 +349,7 @@ fn force_variables_start_at_the_force_curvature_unless_a_torque_cost_weighs_them
             let is_force = v.name.contains("wrench");
             for c in &curvature[col..col + t] {
                 let expected = if is_force && expect_scaled {
-                    FORCE_INITIAL_CURVATURE
+                    PostureSettings::FORCE_INITIAL_CURVATURE
                 } else {
                     1.0
                 };
@@ -376,27 +376,31 @@ fn builder_rejects_bad_references() {
 
 #[test]
 fn scenario_fallbacks_default_to_the_wide_trust_region_retry_and_can_be_set() {
-    use postura_posture::{posture_fallback_settings, POSTURE_RETRY_RHO};
+    use postura_posture::PostureSettings;
     let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n";
     let opts = ScenarioOptions::default();
     // Absent: one retry, the primary settings with the wide trust region.
     let text = format!("[solver]\nhessian_update = \"sr1\"\n{base}");
     let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
-    assert_eq!(spec.fallbacks.len(), 1);
-    let f = &spec.fallbacks[0];
+    assert_eq!(spec.settings.fallbacks.len(), 1);
+    let f = &spec.settings.fallbacks[0];
     assert_eq!(
         (f.rho_initial, f.rho_max),
-        (POSTURE_RETRY_RHO, POSTURE_RETRY_RHO)
+        (
+            PostureSettings::RETRY_TRUST_REGION,
+            PostureSettings::RETRY_TRUST_REGION
+        )
     );
-    assert_eq!(f.hessian_update, spec.settings.hessian_update);
+    assert_eq!(f.hessian_update, spec.settings.solver.hessian_update);
     assert_eq!(
-        posture_fallback_settings(&spec.settings)[0].rho_max,
-        POSTURE_RETRY_RHO
+        PostureSettings::wide_trust_region_retry(&spec.settings.solver).rho_max,
+        PostureSettings::RETRY_TRUST_REGION
     );
     // An empty list solves once.
     let text = format!("[solver]\nfallback = []\n{base}");
     assert!(parse_scenario(&text, "s.toml", &opts)
         .unwrap()
+        .settings
         .fallbacks
         .is_empty());
     // Tables: each starts from [solver] and overrides its own keys.
@@ -404,17 +408,17 @@ fn scenario_fallbacks_default_to_the_wide_trust_region_retry_and_can_be_set() {
         "[solver]\nmax_iterations = 7\n\n[[solver.fallback]]\nhessian_update = \"sr1\"\n\n[[solver.fallback]]\nrho_max = 8.0\nrestoration_hessian_mode = \"individual\"\n\n{base}"
     );
     let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
-    assert_eq!(spec.fallbacks.len(), 2);
-    assert_eq!(spec.fallbacks[0].hessian_update.as_str(), "sr1");
-    assert_eq!(spec.fallbacks[0].max_iterations, 7);
-    assert_eq!(spec.fallbacks[1].rho_max, 8.0);
+    assert_eq!(spec.settings.fallbacks.len(), 2);
+    assert_eq!(spec.settings.fallbacks[0].hessian_update.as_str(), "sr1");
+    assert_eq!(spec.settings.fallbacks[0].max_iterations, 7);
+    assert_eq!(spec.settings.fallbacks[1].rho_max, 8.0);
     assert_eq!(
-        spec.fallbacks[1].restoration_hessian_mode.as_str(),
+        spec.settings.fallbacks[1].restoration_hessian_mode.as_str(),
         "individual"
     );
     assert_eq!(
-        spec.fallbacks[1].hessian_update,
-        spec.settings.hessian_update
+        spec.settings.fallbacks[1].hessian_update,
+        spec.settings.solver.hessian_update
     );
     // Errors name the fallback.
     let e = error_of(&format!(
@@ -460,8 +464,8 @@ fn a_failed_posture_solve_falls_back_and_reports_the_failed_attempt() {
     assert!(reference.failed_attempts.is_empty());
 
     let spec = parse_scenario(&text, "s.toml", &opts).unwrap();
-    assert_eq!(spec.settings.max_iterations, 1);
-    assert_eq!(spec.fallbacks.len(), 1);
+    assert_eq!(spec.settings.solver.max_iterations, 1);
+    assert_eq!(spec.settings.fallbacks.len(), 1);
     let sol = spec.build().unwrap().solve();
     assert!(sol.status.is_converged(), "{}", sol.summary());
     assert_eq!(sol.failed_attempts.len(), 1);

@@ -63,7 +63,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     if let Some(h) = &args.hessian {
         match HessianUpdate::parse(h) {
             Some(u) => {
-                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                for s in spec.settings.attempts_mut() {
                     s.hessian_update = u;
                     s.restoration_hessian_update = u;
                 }
@@ -78,7 +78,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     if let Some(h) = &args.hessian_mode {
         match HessianMode::parse(h) {
             Some(m) => {
-                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                for s in spec.settings.attempts_mut() {
                     s.hessian_mode = m;
                 }
             }
@@ -90,7 +90,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(n) = args.max_iterations {
-        for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+        for s in spec.settings.attempts_mut() {
             s.max_iterations = n;
         }
     }

@@ -18,11 +18,10 @@ fn examples_dir() -> PathBuf {
 }
 
 fn robots_root() -> Option<PathBuf> {
-    let root = match std::env::var_os("POSTURA_ROBOTS") {
-        Some(r) => PathBuf::from(r),
-        None => postura_robot::shared_dir().join("robots"),
-    };
-    root.is_dir().then_some(root)
+    match std::env::var_os("POSTURA_ROBOTS") {
+        Some(r) => Some(PathBuf::from(r)),
+        None => postura_robot::shared_data_for_tests("robots"),
+    }
 }
 
 fn v3(v: &Value) -> Vector3<f64> {
@@ -484,7 +483,6 @@ fn humanoid_two_hands_solves_and_checks() {
 #[test]
 fn shared_robot_examples_solve_and_check() {
     let Some(root) = robots_root() else {
-        eprintln!("skipping: ../shared/robots not found (set POSTURA_SHARED or POSTURA_ROBOTS)");
         return;
     };
     for name in [

@@ -5,14 +5,12 @@
 //! static torques with external forces 4.4 µs, their derivatives 17 µs.
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{DMatrix, Vector3};
-use postura_robot::{shared_dir, Data, ExternalWrench, LoadOptions, Model};
+use postura_robot::{shared_data_for_tests, Data, ExternalWrench, LoadOptions, Model};
 
 fn bench(c: &mut Criterion) {
-    let urdf = shared_dir().join("robots/talos_data/robots/talos_reduced.urdf");
-    if !urdf.exists() {
-        eprintln!("skipping: shared data absent ({})", urdf.display());
+    let Some(urdf) = shared_data_for_tests("robots/talos_data/robots/talos_reduced.urdf") else {
         return;
-    }
+    };
     let model = Model::from_urdf_file(&urdf, &LoadOptions::default()).expect("Talos loads");
     let mut data = Data::new(&model);
     let mut x = model.neutral_configuration();

@@ -75,10 +75,42 @@ pub fn load_robot(
     Model::from_urdf_file(spec, &opts)
 }
 
-/// The shared-data directory: env var `POSTURA_SHARED`, else `<workspace>/../shared`.
+/// The shared-data directory (robots, reference data, benchmark instances): the env var
+/// `POSTURA_SHARED`, else `../shared` next to the repository. The one place that reads it.
 pub fn shared_dir() -> std::path::PathBuf {
     match std::env::var_os("POSTURA_SHARED") {
         Some(p) => p.into(),
         None => std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared")),
     }
+}
+
+/// Whether missing shared data must fail a test instead of skipping it: under CI (`CI` set)
+/// or when `POSTURA_SHARED` names the folder explicitly.
+pub fn shared_data_required() -> bool {
+    std::env::var_os("CI").is_some_and(|v| !v.is_empty())
+        || std::env::var_os("POSTURA_SHARED").is_some()
+}
+
+/// The path of `relative` inside the shared data, for tests and benchmarks that need it.
+///
+/// Returns `Some(path)` when it exists. When it does not, prints a notice and returns `None`
+/// so the caller skips, except when the data is required ([`shared_data_required`]): then
+/// it panics naming the missing path, so that a CI run without its data fails instead of
+/// passing on skipped tests.
+pub fn shared_data_for_tests(relative: &str) -> Option<std::path::PathBuf> {
+    let path = shared_dir().join(relative);
+    if path.exists() {
+        return Some(path);
+    }
+    if shared_data_required() {
+        panic!(
+            "shared data required (CI or POSTURA_SHARED set) but {} is missing",
+            path.display()
+        );
+    }
+    eprintln!(
+        "notice: skipping, shared data not found: {} (set POSTURA_SHARED)",
+        path.display()
+    );
+    None
 }

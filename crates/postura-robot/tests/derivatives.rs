@@ -2,8 +2,8 @@
 //! configuration manifold's retraction (base rotation perturbed as R exp([ε e_i]×)).
 use nalgebra::{DMatrix, Vector3};
 use postura_robot::{
-    humanoid, shared_dir, CollisionModel, CollisionOptions, ConvexShape, Data, ExternalWrench,
-    LoadOptions, Model, RootKind, ShapeKind, WorldShape,
+    humanoid, shared_data_for_tests, CollisionModel, CollisionOptions, ConvexShape, Data,
+    ExternalWrench, LoadOptions, Model, RootKind, ShapeKind, WorldShape,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -77,14 +77,11 @@ fn models() -> Vec<(String, Model)> {
             humanoid::model(RootKind::Fixed).unwrap(),
         ),
     ];
-    let talos = shared_dir().join("robots/talos_data/robots/talos_reduced.urdf");
-    if talos.exists() {
+    if let Some(talos) = shared_data_for_tests("robots/talos_data/robots/talos_reduced.urdf") {
         v.push((
             "talos".into(),
             Model::from_urdf_file(&talos, &LoadOptions::default()).unwrap(),
         ));
-    } else {
-        eprintln!("skipping Talos part: shared data absent");
     }
     v
 }

@@ -1,8 +1,8 @@
 //! Model loading, errors, the built-in humanoid and collision models.
 use nalgebra::Vector3;
 use postura_robot::{
-    humanoid, shared_dir, CollisionModel, CollisionOptions, ConvexShape, Data, LoadOptions, Model,
-    RobotError, RootKind, ShapeKind,
+    humanoid, shared_data_for_tests, CollisionModel, CollisionOptions, ConvexShape, Data,
+    LoadOptions, Model, RobotError, RootKind, ShapeKind,
 };
 
 const TINY: &str = r#"<robot name="t">
@@ -146,11 +146,9 @@ fn humanoid_is_a_plausible_biped() {
 
 #[test]
 fn talos_collision_shapes_from_stl() {
-    let dir = shared_dir().join("robots/talos_data");
-    if !dir.exists() {
-        eprintln!("skipping: shared data absent");
+    let Some(dir) = shared_data_for_tests("robots/talos_data") else {
         return;
-    }
+    };
     let opts = LoadOptions::default()
         .with_srdf_file(dir.join("srdf/talos.srdf"))
         .unwrap();

@@ -1,6 +1,8 @@
 //! Kinematics and inverse statics against Pinocchio reference files
 //! (/work/shared/reference/*.json): link placements to 1e-9, joint torques to 1e-7 relative.
-use postura_robot::{evaluate_statics, shared_dir, LoadOptions, Model, PostureFile, WrenchSpec};
+use postura_robot::{
+    evaluate_statics, shared_data_for_tests, LoadOptions, Model, PostureFile, WrenchSpec,
+};
 use serde::Deserialize;
 use std::collections::HashMap;
 
@@ -28,19 +30,12 @@ struct Reference {
 }
 
 fn check(reference: &str, urdf: &str) {
-    let shared = shared_dir();
-    let (rp, up) = (
-        shared.join("reference").join(reference),
-        shared.join("robots").join(urdf),
-    );
-    if !rp.exists() || !up.exists() {
-        eprintln!(
-            "skipping: shared data absent ({} / {})",
-            rp.display(),
-            up.display()
-        );
+    let (Some(rp), Some(up)) = (
+        shared_data_for_tests(&format!("reference/{reference}")),
+        shared_data_for_tests(&format!("robots/{urdf}")),
+    ) else {
         return;
-    }
+    };
     let r: Reference = serde_json::from_str(&std::fs::read_to_string(&rp).unwrap()).unwrap();
     let model = Model::from_urdf_file(&up, &LoadOptions::default()).unwrap();
     assert!(

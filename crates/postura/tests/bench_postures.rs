@@ -281,11 +281,9 @@ fn benchmark_is_deterministic_summarized_and_exported() {
 
 #[test]
 fn talos_and_g1_effectors_and_sampling() {
-    let Some(shared) = postura_bench::shared::shared_dir() else {
-        eprintln!("skipping: ../shared not found (set POSTURA_SHARED)");
+    let Some(robots) = postura_robot::shared_data_for_tests("robots") else {
         return;
     };
-    let robots = shared.join("robots");
     let cases = [
         (
             robots.join("talos_data/robots/talos_reduced.urdf"),
@@ -301,10 +299,7 @@ fn talos_and_g1_effectors_and_sampling() {
         ),
     ];
     for (urdf, srdf, foot, reference) in cases {
-        if !urdf.is_file() {
-            eprintln!("skipping: {} not found", urdf.display());
-            continue;
-        }
+        assert!(urdf.is_file(), "{} not found", urdf.display());
         let robot = BenchRobot::load(&urdf.to_string_lossy(), srdf.as_deref(), None).unwrap();
         assert_eq!(robot.effectors.feet[0], foot);
         assert_eq!(robot.reference_name, reference);

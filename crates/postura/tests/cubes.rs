@@ -14,9 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 
 fn cubes_file(n: usize) -> Option<PathBuf> {
-    let dir = postura_bench::shared::shared_dir()?;
-    let p = dir.join(format!("bench/cubes/cubes_{n}.json"));
-    p.is_file().then_some(p)
+    postura_robot::shared_data_for_tests(&format!("bench/cubes/cubes_{n}.json"))
 }
 
 fn temp_path(name: &str) -> PathBuf {
@@ -116,7 +114,6 @@ fn both_formulations_agree_on_values() {
     // The same instance evaluated in both formulations gives the same constraint values
     // (the real space adds the norm rows at the end).
     let Some(path) = cubes_file(3) else {
-        eprintln!("skipping: shared cube instances not found");
         return;
     };
     let set = CubeSet::from_path(&path).unwrap();
@@ -297,7 +294,6 @@ fn parse_errors_name_the_file_and_field() {
 
 fn solve_and_check(n: usize) {
     let Some(path) = cubes_file(n) else {
-        eprintln!("skipping: shared cube instances not found");
         return;
     };
     let set = CubeSet::from_path(&path).unwrap();
@@ -440,7 +436,6 @@ fn summaries_record_the_initial_hessian_scale() {
 #[test]
 fn cli_writes_solutions_in_instance_order() {
     let Some(path) = cubes_file(2) else {
-        eprintln!("skipping: shared cube instances not found");
         return;
     };
     let out = temp_path("solutions.json");

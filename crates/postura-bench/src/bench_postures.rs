@@ -1,4 +1,4 @@
-//! The posture generator's evaluation of the paper (Sec. VI-B, Fig. 9, Table I; issue 8):
+//! The posture generator's evaluation of the paper (Sec. VI-B, Fig. 9, Table I):
 //! feasible multi-contact problems generated from random configurations, solved from
 //! starting points increasingly close to a known solution, with every Hessian option.
 //!

@@ -1080,7 +1080,7 @@ pub fn check_feasibility(set: &CubeSet, point: &RawPoint) -> Feasibility {
     worst
 }
 
-/// A point in the file format of `--solutions` (DESIGN.md): unit quaternions (w, x, y, z)
+/// A point in the file format of `--solutions` (docs/formats.md): unit quaternions (w, x, y, z)
 /// with w ≥ 0 and unit normals.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolutionRecord {
@@ -1208,7 +1208,7 @@ pub fn solve_instance(
     ))
 }
 
-/// One run's summary: the JSON line of `postura bench cubes` (DESIGN.md, "File contracts").
+/// One run's summary: the JSON line of `postura bench cubes` (docs/formats.md).
 ///
 /// Medians are over the successful instances (over all instances when none succeeded);
 /// `median_time_per_iteration_s` is the median of each instance's time / iterations.

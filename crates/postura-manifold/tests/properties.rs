@@ -1,4 +1,4 @@
-//! Property tests of every manifold, products included (issue: manifold layer).
+//! Property tests of every manifold, products included.
 
 use nalgebra::DMatrix;
 use postura_manifold::*;

@@ -215,7 +215,7 @@ impl PostureProblem {
 }
 
 impl PostureSolution {
-    /// The result JSON of ../shared/DESIGN.md ("Posture result"), with extensions:
+    /// The result JSON (docs/formats.md, "Posture result"), with extensions:
     /// `fixed_base`, `message`, `cost`, per-contact `name` and `point_forces`.
     pub fn to_json(&self) -> serde_json::Value {
         use serde_json::{json, Map, Value};

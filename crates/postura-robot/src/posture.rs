@@ -1,5 +1,6 @@
 //! JSON documents of the `postura robot statics` command and of the reference files
-//! (/work/shared/reference/*.json): postures, wrench lists and the statics report.
+//! (`reference/*.json` of the shared data; docs/formats.md): postures, wrench lists and the
+//! statics report.
 //!
 //! Conventions (those of the reference files): the base is the placement of the URDF
 //! root link (translation, unit quaternion w, x, y, z); link placements are world

@@ -1,5 +1,6 @@
 //! Kinematics and inverse statics against Pinocchio reference files
-//! (/work/shared/reference/*.json): link placements to 1e-9, joint torques to 1e-7 relative.
+//! (`reference/*.json` of the shared data; docs/formats.md): link placements to 1e-9, joint
+//! torques to 1e-7 relative.
 use postura_robot::{
     evaluate_statics, shared_data_for_tests, LoadOptions, Model, PostureFile, WrenchSpec,
 };

@@ -1,4 +1,4 @@
-//! The posture benchmark (issue 8): problem generation, starting points, determinism,
+//! The posture benchmark: problem generation, starting points, determinism,
 //! summaries and the export round trip, on the built-in humanoid (small sets: debug
 //! builds are slow); Talos and G1 loading when ../shared is present.
 

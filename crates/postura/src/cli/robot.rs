@@ -1,5 +1,5 @@
 //! `postura robot ...`: export the built-in humanoid as URDF, print model information,
-//! run inverse statics on a posture (conventions of /work/shared/reference/*.json).
+//! run inverse statics on a posture (conventions of docs/formats.md, "Postures and wrenches").
 use anyhow::Context;
 use postura_robot::{
     evaluate_statics, humanoid, load_robot, posture, Model, PostureFile, RootKind,

@@ -16,7 +16,7 @@ use std::process::ExitCode;
 pub struct SolveArgs {
     /// Scenario file (TOML); the built-in default scenario when absent.
     pub scenario: Option<PathBuf>,
-    /// Write the result JSON here (contract of DESIGN.md, "Posture result").
+    /// Write the result JSON here (docs/formats.md, "Posture result").
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Root folder for relative robot paths (default: $POSTURA_ROBOTS, else <shared>/robots).

@@ -223,23 +223,61 @@ pub(crate) struct QuasiNewton {
     ju: Vec<f64>,
 }
 
+/// How an approximation is updated: formula, grouped or individual, initial scale, and
+/// whether a grouped BFGS approximation keeps its inverse factor.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct QuasiNewtonConfig {
+    pub kind: HessianUpdate,
+    pub mode: HessianMode,
+    /// The initial approximation is `scale · diag(curvature)`.
+    pub scale: f64,
+    pub keep_inverse: bool,
+}
+
+/// The terms of a Lagrangian: `cost_vars[k]` are the variables of cost term k,
+/// `constraint_vars[t]` and `rows[t]` the variables and row range of constraint term t,
+/// `bounds` the rows' (lower, upper) bounds.
+pub(crate) struct TermStructure<'a> {
+    pub cost_vars: &'a [Vec<usize>],
+    pub constraint_vars: &'a [Vec<usize>],
+    pub rows: &'a [Range<usize>],
+    pub bounds: (&'a [f64], &'a [f64]),
+}
+
+/// The secant data of an individual update, all at T_{x⁺} M (the old quantities already
+/// transported): the step s, the cost-term gradients (n × cost terms, by columns) and
+/// constraint Jacobians (m × n) at x and x⁺, which rows are linear, and the multipliers.
+pub(crate) struct SecantData<'a> {
+    pub s: &'a [f64],
+    pub cost_grads_old: &'a DMatrix<f64>,
+    pub cost_grads_new: &'a DMatrix<f64>,
+    pub jac_old: &'a DMatrix<f64>,
+    pub jac_new: &'a DMatrix<f64>,
+    pub linear_rows: &'a [bool],
+    pub lambda: &'a [f64],
+}
+
 impl QuasiNewton {
-    /// `cost_vars[k]`: variables of cost term k; `constraint_vars[t]` and `rows[t]`:
-    /// variables and row range of constraint term t. The initial approximation is
-    /// `scale · diag(curvature)` (`curvature`: one entry per tangent coordinate).
-    #[allow(clippy::too_many_arguments)]
+    /// A new approximation of the Lagrangian of `terms`, started at
+    /// `config.scale · diag(curvature)` (`curvature`: one entry per tangent coordinate).
     pub(crate) fn new(
         manifold: &CartesianProduct,
-        kind: HessianUpdate,
-        mode: HessianMode,
-        scale: f64,
+        config: QuasiNewtonConfig,
         curvature: &[f64],
-        cost_vars: &[Vec<usize>],
-        constraint_vars: &[Vec<usize>],
-        rows: &[Range<usize>],
-        bounds: (&[f64], &[f64]),
-        keep_inverse: bool,
+        terms: &TermStructure<'_>,
     ) -> Self {
+        let QuasiNewtonConfig {
+            kind,
+            mode,
+            scale,
+            keep_inverse,
+        } = config;
+        let TermStructure {
+            cost_vars,
+            constraint_vars,
+            rows,
+            bounds,
+        } = *terms;
         let m = bounds.0.len();
         let n = manifold.tangent_size();
         let mut qn = Self {
@@ -302,8 +340,7 @@ impl QuasiNewton {
     }
 
     /// Back to the initial approximation: scale · diag(curvature) for the Lagrangian and
-    /// the costs, zero for the constraints. (A diagonal scale/z_t² from the typical steps was
-    /// tried and measured slower on cube stacking and on the posture examples.)
+    /// the costs, zero for the constraints.
     pub(crate) fn reset(&mut self) {
         match self.mode {
             HessianMode::Grouped => {
@@ -339,9 +376,8 @@ impl QuasiNewton {
         }
     }
 
-    /// Writes the Hessian of the Lagrangian f + λᵀc for the multipliers λ into `out`.
-    /// In individual mode, `cost_weight` scales the cost terms (0 in restoration, whose
-    /// objective is linear in c).
+    /// Writes the Hessian of the Lagrangian f + λᵀc for the multipliers λ into `out`
+    /// (in individual mode: the cost terms' approximations plus λ_i times each row's).
     pub(crate) fn assemble(&self, lambda: &[f64], out: &mut DMatrix<f64>) {
         match self.mode {
             HessianMode::Grouped => out.as_mut_slice().copy_from_slice(self.grouped.as_slice()),
@@ -445,18 +481,18 @@ impl QuasiNewton {
         (self.mode == HessianMode::Grouped && self.inverse_valid).then_some(&self.inverse)
     }
 
-    /// Individual updates: `cost_grads_*` are n × (cost terms) (columns), `jac_*` are
-    /// m × n, all already transported to T_{x⁺} M for the old point.
-    pub(crate) fn update_individual(
-        &mut self,
-        s: &[f64],
-        cost_grads_old: &DMatrix<f64>,
-        cost_grads_new: &DMatrix<f64>,
-        jac_old: &DMatrix<f64>,
-        jac_new: &DMatrix<f64>,
-        linear_rows: &[bool],
-        lambda: &[f64],
-    ) {
+    /// Individual updates: each cost term's and each nonlinear row's approximation takes
+    /// its own secant pair from `data`.
+    pub(crate) fn update_individual(&mut self, data: &SecantData<'_>) {
+        let SecantData {
+            s,
+            cost_grads_old,
+            cost_grads_new,
+            jac_old,
+            jac_new,
+            linear_rows,
+            lambda,
+        } = *data;
         let hs = &mut self.update_scratch;
         let mut sl = std::mem::take(&mut self.s_local);
         let mut yl = std::mem::take(&mut self.y_local);
@@ -557,15 +593,19 @@ mod tests {
         for kind in [HessianUpdate::Bfgs, HessianUpdate::SelfScaledBfgs] {
             let mut qn = QuasiNewton::new(
                 &man,
-                kind,
-                HessianMode::Grouped,
-                0.5,
+                QuasiNewtonConfig {
+                    kind,
+                    mode: HessianMode::Grouped,
+                    scale: 0.5,
+                    keep_inverse: true,
+                },
                 &curvature,
-                &[],
-                &[],
-                &[],
-                (&lo, &lo),
-                true,
+                &TermStructure {
+                    cost_vars: &[],
+                    constraint_vars: &[],
+                    rows: &[],
+                    bounds: (&lo, &lo),
+                },
             );
             let mut xc = x.to_vec();
             for it in 0..12 {
@@ -594,15 +634,19 @@ mod tests {
         for (kind, keep) in [(HessianUpdate::Sr1, true), (HessianUpdate::Bfgs, false)] {
             let qn = QuasiNewton::new(
                 &man,
-                kind,
-                HessianMode::Grouped,
-                1.0,
+                QuasiNewtonConfig {
+                    kind,
+                    mode: HessianMode::Grouped,
+                    scale: 1.0,
+                    keep_inverse: keep,
+                },
                 &curvature,
-                &[],
-                &[],
-                &[],
-                (&lo, &lo),
-                keep,
+                &TermStructure {
+                    cost_vars: &[],
+                    constraint_vars: &[],
+                    rows: &[],
+                    bounds: (&lo, &lo),
+                },
             );
             assert!(qn.inverse_factor().is_none(), "{kind:?}");
         }

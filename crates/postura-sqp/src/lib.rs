@@ -35,9 +35,8 @@
 //! assert!((result.x[1] - 0.6).abs() < 1e-6 && (result.x[2] - 0.8).abs() < 1e-6);
 //! ```
 
-// Dense numerical kernels read best with explicit indices, and the solver's internal
-// steps pass many buffers explicitly rather than through ad-hoc structs.
-#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+// Dense numerical kernels read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
 
 mod bunch_kaufman;
 mod check;

@@ -2,9 +2,8 @@
 
 use postura_qp::QpSettings;
 
-/// Quasi-Newton update formula (Sec. III-D). The default, damped BFGS, was the fastest
-/// and most robust on cube stacking and on the posture examples (self-scaling slowed the
-/// final convergence there).
+/// Quasi-Newton update formula (Sec. III-D); the default is damped BFGS (measurements
+/// behind the choice: `docs/solver-history.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum HessianUpdate {
     /// Damped BFGS (τ = 1).
@@ -77,8 +76,8 @@ pub struct SqpSettings {
     pub rho_initial: f64,
     /// Minimum radius ρ_min, default 1e-8.
     pub rho_min: f64,
-    /// Maximum radius ρ_max, default 2 (the posture generator uses 4, measured there:
-    /// `postura::posture::posture_solver_settings`).
+    /// Maximum radius ρ_max, default 2 (the posture generator sets its own:
+    /// `posture_solver_settings`).
     pub rho_max: f64,
     /// Filter margin γ (Sec. III-B), default 1e-5.
     pub filter_margin: f64,
@@ -95,11 +94,11 @@ pub struct SqpSettings {
     /// μ_min of the Bunch–Kaufman regularization (Sec. III-D) of the main-phase Hessian,
     /// default 1e-6 (relative to the largest absolute eigenvalue estimate, floored at this
     /// value). Larger values clip more of the small curvatures: shorter, more often
-    /// accepted steps (the posture generator uses 3e-5, measured there).
+    /// accepted steps (the posture generator sets 3e-5).
     pub mu_min: f64,
     /// μ_min of the restoration-phase Hessian (same meaning), default 1e-6. Kept apart from
-    /// [`SqpSettings::mu_min`]: on the posture benchmark a larger μ_min in restoration
-    /// costs success (individual updates lost 10 points), in the main phase it does not.
+    /// [`SqpSettings::mu_min`] because the two phases want different floors (a larger one
+    /// in restoration costs success on the posture benchmark).
     pub restoration_mu_min: f64,
     /// Scale of the initial Hessian approximation (a multiple of the identity), default 1.
     pub initial_hessian_scale: f64,
@@ -108,8 +107,8 @@ pub struct SqpSettings {
     /// there the floor only conditions them. When false, each such approximation carries
     /// a factor J of its inverse (J Jᵀ = H⁻¹) by product-form updates, O(n²) per
     /// iteration, and the QP starts from J: the O(n³) regularization and the QP's
-    /// factorization are skipped. Measured: cube stacking 10% faster at n = 7 with the
-    /// same iterations; the posture generator needs the floor (G1 95% → 78% success).
+    /// factorization are skipped. The posture generator keeps the floor, which its
+    /// problems need.
     pub regularize_bfgs: bool,
     /// Second-order correction in the main phase (Sec. III-C), default off.
     pub soc_in_main_phase: bool,

@@ -1,0 +1,376 @@
+//! The restoration phase (Sec. III-C, problem (20)–(21)): when QP (18) is infeasible, the
+//! violation φ of the rows it diagnosed (I_l, I_u) is minimized while the other rows are
+//! kept, with its own filter on (φ, v_F) and its own Hessian, until QP (18) is feasible.
+
+use super::acceptance::{better, fl_accept, TrialKind};
+use super::qp_step::{QpKind, QpOutcome, QpRequest};
+use super::soc::SocContext;
+use super::termination::{inf_norm, violation};
+use super::{IterationState, SqpSolver};
+use crate::filter::Filter;
+use crate::hessian::{QuasiNewton, QuasiNewtonConfig, TermStructure};
+use crate::problem::Problem;
+use crate::result::{Phase, Status};
+use postura_qp::QpStatus;
+
+/// Which rows of the restoration problem (20)–(21) are relaxed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(super) struct RestorationSets {
+    /// I_l: rows whose lower bound is dropped and whose violation is minimized.
+    pub lower: Vec<usize>,
+    /// I_u: rows whose upper bound is dropped and whose violation is minimized.
+    pub upper: Vec<usize>,
+}
+
+/// The state of one restoration phase: its sets, Hessian, filter and iteration count.
+struct RestorationPhase {
+    sets: RestorationSets,
+    hess: QuasiNewton,
+    filter: Filter,
+    count: usize,
+}
+
+/// What to do after the restoration QP.
+enum QpNext {
+    /// The QP gave a step.
+    Step,
+    /// The sets changed: start the iteration over.
+    Restart,
+}
+
+impl SqpSolver {
+    /// Runs a restoration phase. On success the main QP's solution at the new x is in the
+    /// workspace (to be used by the next main iteration), the state's f, v are updated, and
+    /// the phase's final sets and Hessian are returned (to resume it,
+    /// [`crate::SqpSettings::resume_restoration`]). `resume` continues with a Hessian
+    /// from an earlier phase instead of a fresh one.
+    pub(super) fn restoration(
+        &mut self,
+        problem: &mut Problem,
+        st: &mut IterationState,
+        sets: RestorationSets,
+        resume: Option<QuasiNewton>,
+    ) -> Result<(RestorationSets, QuasiNewton), Status> {
+        let hess = match resume {
+            Some(h) => h,
+            None => self.make_restoration_hessian(problem),
+        };
+        let mut ph = RestorationPhase {
+            sets,
+            hess,
+            filter: Filter::new(self.settings.filter_margin, f64::INFINITY),
+            count: 0,
+        };
+        self.ws.lambda_rest.fill(0.0);
+        self.ws.active_rest = None;
+        loop {
+            if ph.count >= self.settings.max_restoration_iterations {
+                return Err(Status::MaxRestorationIterations);
+            }
+            if st.iterations >= self.settings.max_iterations {
+                return Err(Status::MaxIterations);
+            }
+            ph.count += 1;
+            st.restoration_iterations += 1;
+            st.iterations += 1;
+            self.current_sets = Some(ph.sets.clone());
+            // φ and the violation of the kept rows at x.
+            self.restoration_gradient(problem, &ph.sets, false);
+            let current = (
+                phi(&self.ws.c, problem, &ph.sets),
+                rest_violation(&self.ws.c, problem, &ph.sets),
+            );
+            if let QpNext::Restart = self.restoration_qp(problem, st, &mut ph, current)? {
+                continue;
+            }
+            self.restoration_multipliers(&ph.sets);
+            let step = inf_norm(&self.ws.z);
+            let predicted = self.predicted_reduction();
+            let tau_x = self.settings.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
+            // φ cannot decrease any more while the kept rows hold (z = 0 feasible for the
+            // restoration QP, so its optimal model decrease is ≥ 0).
+            let stalled = current.1 <= tau_x && predicted <= 1e-14 * (1.0 + current.0.abs());
+            if step <= tau_x || stalled {
+                // A stationary point of the violation with the QP still infeasible.
+                st.record(
+                    Phase::Restoration,
+                    current,
+                    step,
+                    f64::NAN,
+                    QpStatus::Optimal,
+                    false,
+                );
+                return Err(Status::RestorationFailure);
+            }
+            let hit_tr = self.step_hits_trust_region(st.rho);
+            let (accepted, used_soc) =
+                self.restoration_trial(problem, st, &mut ph, current, predicted)?;
+            let phase = if used_soc {
+                Phase::Soc
+            } else {
+                Phase::Restoration
+            };
+            st.record(phase, current, step, f64::NAN, QpStatus::Optimal, accepted);
+            if !accepted {
+                if st.rho <= self.settings.rho_min {
+                    return Err(Status::RestorationFailure);
+                }
+                st.rho = self.shrunk_radius(st.rho);
+                continue;
+            }
+            let kind = TrialKind {
+                soc: used_soc,
+                restoration: true,
+            };
+            self.accept_trial(
+                problem,
+                &mut ph.hess,
+                kind,
+                &mut st.stats,
+                Some(&mut st.hmain),
+            );
+            if hit_tr && !used_soc {
+                st.rho = (2.0 * st.rho).min(self.settings.rho_max);
+            }
+            self.restored_point(problem, st);
+            // Is QP (18) feasible again?
+            let req = QpRequest::main(st.rho);
+            match self.assemble_and_solve(problem, &st.hmain, req, &mut st.stats) {
+                QpOutcome::Optimal => {
+                    self.current_sets = None;
+                    self.ws.diag = None;
+                    return Ok((ph.sets, ph.hess));
+                }
+                QpOutcome::Infeasible => {
+                    if let Some(s2) = self.take_sets() {
+                        if s2 != ph.sets {
+                            ph.sets = s2;
+                            ph.filter.reset(f64::INFINITY);
+                        }
+                    }
+                }
+                QpOutcome::Failed(_) => return Err(Status::QpFailure),
+            }
+        }
+    }
+
+    /// Solves the restoration QP at x. When it is infeasible, the kept rows are not jointly
+    /// feasible any more: the phase starts over with the sets merged with the new
+    /// diagnosis (a failure if they do not grow).
+    fn restoration_qp(
+        &mut self,
+        problem: &Problem,
+        st: &mut IterationState,
+        ph: &mut RestorationPhase,
+        current: (f64, f64),
+    ) -> Result<QpNext, Status> {
+        let req = QpRequest {
+            kind: QpKind::Restoration,
+            rho: st.rho,
+            sets: Some(&ph.sets),
+            soc_shift: None,
+        };
+        match self.assemble_and_solve(problem, &ph.hess, req, &mut st.stats) {
+            QpOutcome::Optimal => Ok(QpNext::Step),
+            QpOutcome::Infeasible => match self.take_sets() {
+                Some(s2) => {
+                    let merged = merge_sets(&ph.sets, &s2);
+                    if merged == ph.sets {
+                        return Err(Status::RestorationFailure);
+                    }
+                    ph.sets = merged;
+                    ph.filter.reset(f64::INFINITY);
+                    Ok(QpNext::Restart)
+                }
+                None => Err(Status::QpFailure),
+            },
+            QpOutcome::Failed(s) => {
+                st.record(Phase::Restoration, current, 0.0, f64::NAN, s, false);
+                Err(Status::QpFailure)
+            }
+        }
+    }
+
+    /// λ of the restoration Lagrangian φ + λᵀc: QP multipliers plus the ±1 of (20).
+    fn restoration_multipliers(&mut self, sets: &RestorationSets) {
+        let ws = &mut self.ws;
+        for i in 0..ws.m {
+            ws.lambda_rest[i] = ws.lambda_qp[i];
+        }
+        for &i in &sets.lower {
+            ws.lambda_rest[i] -= 1.0;
+        }
+        for &i in &sets.upper {
+            ws.lambda_rest[i] += 1.0;
+        }
+    }
+
+    /// Evaluates the restoration trial and judges it on (φ, v_F) against the phase's
+    /// filter, with a second-order correction when it is rejected. Returns (accepted,
+    /// whether the SOC step was the one accepted).
+    fn restoration_trial(
+        &mut self,
+        problem: &mut Problem,
+        st: &mut IterationState,
+        ph: &mut RestorationPhase,
+        current: (f64, f64),
+        predicted: f64,
+    ) -> Result<(bool, bool), Status> {
+        if self
+            .evaluate_trial(problem, false, &mut st.stats, false)
+            .is_none()
+        {
+            return Ok((false, false));
+        }
+        self.restoration_gradient(problem, &ph.sets, true);
+        let trial = (
+            phi(&self.ws.c_trial, problem, &ph.sets),
+            rest_violation(&self.ws.c_trial, problem, &ph.sets),
+        );
+        let acc = fl_accept(&ph.filter, &self.settings, current, trial, predicted);
+        if acc.accept {
+            if acc.h_type {
+                ph.filter.add(current.0, current.1);
+            }
+            return Ok((true, false));
+        }
+        if !self.settings.soc_in_restoration {
+            return Ok((false, false));
+        }
+        let ctx = SocContext {
+            kind: QpKind::Restoration,
+            rho: st.rho,
+            filter: &ph.filter,
+            current,
+            individual: false,
+        };
+        match self.try_soc(problem, &ph.hess, &ctx, &mut st.stats)? {
+            Some(soc) => {
+                if soc.h_type {
+                    ph.filter.add(current.0, current.1);
+                }
+                self.restoration_gradient(problem, &ph.sets, true);
+                Ok((true, true))
+            }
+            None => Ok((false, false)),
+        }
+    }
+
+    /// After an accepted restoration step: the main phase's f and v at the new x, and the
+    /// best point so far.
+    fn restored_point(&mut self, problem: &Problem, st: &mut IterationState) {
+        st.f = self.current_cost(problem);
+        st.v = violation(&self.ws.c, problem.lower(), problem.upper());
+        if better(st.v, st.f, st.best, self.settings.primal_tolerance) {
+            st.best = (st.v, st.f);
+            self.ws.best_x.copy_from_slice(&self.ws.x);
+            self.ws.best_lambda.copy_from_slice(&self.ws.lambda);
+        }
+    }
+
+    /// The sets of the last infeasible QP's diagnosis, unless empty.
+    pub(super) fn take_sets(&mut self) -> Option<RestorationSets> {
+        self.pending_sets
+            .take()
+            .filter(|s| !(s.lower.is_empty() && s.upper.is_empty()))
+    }
+
+    /// The restoration Hessian: one "cost" term over every variable (φ) and the
+    /// constraint terms, with the restoration update settings.
+    fn make_restoration_hessian(&self, problem: &Problem) -> QuasiNewton {
+        let set = &self.settings;
+        let man = problem.manifold();
+        let all: Vec<usize> = (0..man.len()).collect();
+        let cons_vars: Vec<Vec<usize>> = problem
+            .constraints
+            .iter()
+            .map(|t| t.args.iter().map(|a| a.0).collect())
+            .collect();
+        let rows: Vec<_> = problem.constraints.iter().map(|t| t.rows.clone()).collect();
+        QuasiNewton::new(
+            man,
+            QuasiNewtonConfig {
+                kind: set.restoration_hessian_update,
+                mode: set.restoration_hessian_mode,
+                scale: set.initial_hessian_scale,
+                keep_inverse: !set.regularize_bfgs,
+            },
+            problem.initial_curvature(),
+            &TermStructure {
+                cost_vars: &[all],
+                constraint_vars: &cons_vars,
+                rows: &rows,
+                bounds: (problem.lower(), problem.upper()),
+            },
+        )
+    }
+
+    /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`).
+    fn restoration_gradient(&mut self, problem: &Problem, sets: &RestorationSets, trial: bool) {
+        let ws = &mut self.ws;
+        let (jac, out) = if trial {
+            (&ws.jac_trial, &mut ws.grad_phi_trial)
+        } else {
+            (&ws.jac, &mut ws.grad_phi)
+        };
+        out.fill(0.0);
+        // Over the columns of each row's term only (the others are zero).
+        for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
+            for &i in rows {
+                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
+                    for j in cols.clone() {
+                        out[(j, 0)] += sign * jac[(i, j)];
+                    }
+                }
+            }
+        }
+    }
+
+    /// The cost at x: the cost terms were last evaluated at the accepted trial point.
+    fn current_cost(&self, problem: &Problem) -> f64 {
+        problem.costs.iter().map(|t| t.value[0]).sum()
+    }
+}
+
+/// Restoration objective φ of (20).
+pub(super) fn phi(c: &[f64], problem: &Problem, sets: &RestorationSets) -> f64 {
+    let (l, u) = (problem.lower(), problem.upper());
+    sets.lower.iter().map(|&i| l[i] - c[i]).sum::<f64>()
+        + sets.upper.iter().map(|&i| c[i] - u[i]).sum::<f64>()
+}
+
+/// Violation v_F of the constraints (21) kept in restoration.
+pub(super) fn rest_violation(c: &[f64], problem: &Problem, sets: &RestorationSets) -> f64 {
+    let (l, u) = (problem.lower(), problem.upper());
+    let mut v = 0.0;
+    for i in 0..c.len() {
+        let drop_lower = sets.lower.contains(&i);
+        let drop_upper = sets.upper.contains(&i);
+        if !drop_lower {
+            v += (l[i] - c[i]).max(0.0);
+        }
+        if !drop_upper {
+            v += (c[i] - u[i]).max(0.0);
+        }
+    }
+    v
+}
+
+/// The union of two pairs of sets, sorted.
+fn merge_sets(a: &RestorationSets, b: &RestorationSets) -> RestorationSets {
+    let mut lower = a.lower.clone();
+    let mut upper = a.upper.clone();
+    for &i in &b.lower {
+        if !lower.contains(&i) {
+            lower.push(i);
+        }
+    }
+    for &i in &b.upper {
+        if !upper.contains(&i) {
+            upper.push(i);
+        }
+    }
+    lower.sort_unstable();
+    upper.sort_unstable();
+    RestorationSets { lower, upper }
+}

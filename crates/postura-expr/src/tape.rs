@@ -1617,6 +1617,34 @@ fn exec(
         return;
     }
     match &*ins {
+        Ins::Lin { .. }
+        | Ins::ScalarMul { .. }
+        | Ins::Dot { .. }
+        | Ins::Norm { .. }
+        | Ins::SphereLeaf { .. }
+        | Ins::Cross { .. } => exec_vector(ins, x, j, jac),
+        Ins::RotCompose { .. }
+        | Ins::RotInverse { .. }
+        | Ins::Rotate { .. }
+        | Ins::InvRotate { .. }
+        | Ins::RotVal { .. }
+        | Ins::CopyRot { .. } => exec_rotation(ins, x, j, jac),
+        Ins::TfCompose { .. }
+        | Ins::ComposeArm { .. }
+        | Ins::ApplyArm { .. }
+        | Ins::TfInverse { .. }
+        | Ins::TfApply { .. }
+        | Ins::TfInvApply { .. } => exec_transformation(ins, x, j, jac),
+        Ins::DotGroup { .. } | Ins::Materialise { .. } => exec_fused(ins, x, j, jac, dst),
+        Ins::User(_) => {}
+    }
+}
+
+/// Vector instructions: linear combinations, scaling, dot and cross products, norms, and
+/// the tangent basis of a unit-vector leaf.
+#[inline(always)]
+fn exec_vector(ins: &Ins, x: &mut [f64], j: &mut [f64], jac: bool) {
+    match ins {
         Ins::Lin {
             a,
             sa,
@@ -1767,6 +1795,15 @@ fn exec(
                 );
             }
         }
+        _ => unreachable!("instruction dispatched to exec_vector"),
+    }
+}
+
+/// Rotation instructions: composition, inverse, rotating a vector, reading a rotated axis,
+/// and copying a rotation into the Jacobian.
+#[inline(always)]
+fn exec_rotation(ins: &Ins, x: &mut [f64], j: &mut [f64], jac: bool) {
+    match ins {
         Ins::RotCompose { a, b, o } => {
             let ra = lm3(x, a.v);
             sm3(x, o.v, &(ra * lm3(x, b.v)));
@@ -1822,6 +1859,31 @@ fn exec(
                 );
             }
         }
+        Ins::RotVal { a, r0, v, o, axis } => {
+            let val = if *axis < 3 {
+                l3(x, a.v + r0 + 3 * axis)
+            } else {
+                lm3(x, a.v + r0) * l3(x, v.v)
+            };
+            s3(x, o.v, &val);
+        }
+        Ins::CopyRot { r, o, r0, lo } => {
+            if jac {
+                for k in 0..3 {
+                    let v = l3(x, r + 3 * k);
+                    s3(j, put(o, *r0, lo + k), &v);
+                }
+            }
+        }
+        _ => unreachable!("instruction dispatched to exec_rotation"),
+    }
+}
+
+/// Rigid-transformation instructions: composition (with the lever arm of a rigid
+/// attachment), inverse, and applying a transformation or its inverse to a point.
+#[inline(always)]
+fn exec_transformation(ins: &Ins, x: &mut [f64], j: &mut [f64], jac: bool) {
+    match ins {
         Ins::TfCompose { a, b, o } => {
             let ra = lm3(x, a.v + 3);
             let rtb = ra * l3(x, b.v);
@@ -1875,14 +1937,64 @@ fn exec(
             let lever = if *has_arm { rp + l3(x, *arm_a) } else { rp };
             s3(x, *arm, &lever);
         }
-        Ins::RotVal { a, r0, v, o, axis } => {
-            let val = if *axis < 3 {
-                l3(x, a.v + r0 + 3 * axis)
-            } else {
-                lm3(x, a.v + r0) * l3(x, v.v)
-            };
-            s3(x, o.v, &val);
+        Ins::TfInverse { a, o } => {
+            let r = lm3(x, a.v + 3);
+            let t = l3(x, a.v);
+            s3(x, o.v, &(-r.tr_mul(&t)));
+            sm3(x, o.v + 3, &r.transpose());
+            if jac {
+                terms3!(
+                    j,
+                    o,
+                    0,
+                    o.h[0],
+                    (a.h[0], |c| -r.tr_mul(&jc(j, a, 0, c))),
+                    (a.h[1], |c| -r.tr_mul(&t.cross(&jc(j, a, 3, c)))),
+                );
+                terms3!(j, o, 3, o.h[1], (a.h[1], |c| -r.tr_mul(&jc(j, a, 3, c))));
+            }
         }
+        Ins::TfApply { a, p, o } => {
+            let r = lm3(x, a.v + 3);
+            let rp = r * l3(x, p.v);
+            s3(x, o.v, &(rp + l3(x, a.v)));
+            if jac {
+                terms3!(
+                    j,
+                    o,
+                    0,
+                    o.h[0],
+                    (a.h[0], |c| jc(j, a, 0, c)),
+                    (a.h[1], |c| jc(j, a, 3, c).cross(&rp)),
+                    (p.all(), |c| r * jc(j, p, 0, c)),
+                );
+            }
+        }
+        Ins::TfInvApply { a, p, o } => {
+            let r = lm3(x, a.v + 3);
+            let d = l3(x, p.v) - l3(x, a.v);
+            s3(x, o.v, &r.tr_mul(&d));
+            if jac {
+                terms3!(
+                    j,
+                    o,
+                    0,
+                    o.h[0],
+                    (a.h[0], |c| -r.tr_mul(&jc(j, a, 0, c))),
+                    (a.h[1], |c| r.tr_mul(&d.cross(&jc(j, a, 3, c)))),
+                    (p.all(), |c| r.tr_mul(&jc(j, p, 0, c))),
+                );
+            }
+        }
+        _ => unreachable!("instruction dispatched to exec_transformation"),
+    }
+}
+
+/// Fused instructions: groups of dot products against rigid attachments, written straight
+/// into the function's Jacobian, and the materialised Jacobian of an attachment.
+#[inline(always)]
+fn exec_fused(ins: &Ins, x: &mut [f64], j: &mut [f64], jac: bool, dst: Option<Dst>) {
+    match ins {
         Ins::DotGroup { base, items } => {
             if !jac {
                 for it in items.iter() {
@@ -1959,14 +2071,6 @@ fn exec(
                 }
             }
         }
-        Ins::CopyRot { r, o, r0, lo } => {
-            if jac {
-                for k in 0..3 {
-                    let v = l3(x, r + 3 * k);
-                    s3(j, put(o, *r0, lo + k), &v);
-                }
-            }
-        }
         Ins::Materialise { f, o, r0 } => {
             if jac {
                 let arm = if f.beta != 0.0 {
@@ -1998,56 +2102,7 @@ fn exec(
                 }
             }
         }
-        Ins::TfInverse { a, o } => {
-            let r = lm3(x, a.v + 3);
-            let t = l3(x, a.v);
-            s3(x, o.v, &(-r.tr_mul(&t)));
-            sm3(x, o.v + 3, &r.transpose());
-            if jac {
-                terms3!(
-                    j,
-                    o,
-                    0,
-                    o.h[0],
-                    (a.h[0], |c| -r.tr_mul(&jc(j, a, 0, c))),
-                    (a.h[1], |c| -r.tr_mul(&t.cross(&jc(j, a, 3, c)))),
-                );
-                terms3!(j, o, 3, o.h[1], (a.h[1], |c| -r.tr_mul(&jc(j, a, 3, c))));
-            }
-        }
-        Ins::TfApply { a, p, o } => {
-            let r = lm3(x, a.v + 3);
-            let rp = r * l3(x, p.v);
-            s3(x, o.v, &(rp + l3(x, a.v)));
-            if jac {
-                terms3!(
-                    j,
-                    o,
-                    0,
-                    o.h[0],
-                    (a.h[0], |c| jc(j, a, 0, c)),
-                    (a.h[1], |c| jc(j, a, 3, c).cross(&rp)),
-                    (p.all(), |c| r * jc(j, p, 0, c)),
-                );
-            }
-        }
-        Ins::TfInvApply { a, p, o } => {
-            let r = lm3(x, a.v + 3);
-            let d = l3(x, p.v) - l3(x, a.v);
-            s3(x, o.v, &r.tr_mul(&d));
-            if jac {
-                terms3!(
-                    j,
-                    o,
-                    0,
-                    o.h[0],
-                    (a.h[0], |c| -r.tr_mul(&jc(j, a, 0, c))),
-                    (a.h[1], |c| r.tr_mul(&d.cross(&jc(j, a, 3, c)))),
-                    (p.all(), |c| r.tr_mul(&jc(j, p, 0, c))),
-                );
-            }
-        }
-        Ins::User(_) => {}
+        _ => unreachable!("instruction dispatched to exec_fused"),
     }
 }
 

@@ -335,18 +335,22 @@ impl<'a> Parser<'a> {
     fn new(mut lx: Lexer<'a>, header: Header) -> Result<Self, NlError> {
         // Every variable and constraint needs at least one byte of bounds, every common
         // expression at least one node: sizes beyond the file length are corrupt.
+        // The error points at the header line that declares the size.
         let len = lx.data.len();
         let claims = [
-            ("variables", header.n_vars),
-            ("constraints", header.n_cons),
-            ("objectives", header.n_objs),
-            ("common expressions", header.common_count()),
+            ("variables", header.n_vars, 2),
+            ("constraints", header.n_cons, 2),
+            ("objectives", header.n_objs, 2),
+            ("common expressions", header.common_count(), 10),
         ];
-        for (what, n) in claims {
+        for (what, n, line) in claims {
             if n > len {
-                return Err(lx.malformed(format!(
-                    "the header claims {n} {what} but the file has only {len} bytes"
-                )));
+                return Err(NlError::Malformed {
+                    message: format!(
+                        "{n} {what} is too large: the file has only {len} bytes"
+                    ),
+                    at: Location::Line(line),
+                });
             }
         }
         if header.binary {

@@ -32,6 +32,9 @@ pub struct NlOptions {
     /// AMPL's `wantsol` bits: 1 write `.sol` (always done), 2 print the primal values,
     /// 4 print the dual values, 8 do not print the solution message.
     pub wantsol: u32,
+    /// Memory budget of the solver's dense storage in bytes (keyword `memory_budget_mb`);
+    /// a larger problem is refused before the solve ([`postura_sqp::check_memory`]).
+    pub memory_budget: u64,
 }
 
 impl Default for NlOptions {
@@ -46,6 +49,7 @@ impl Default for NlOptions {
             objno: 1,
             relax_integrality: false,
             wantsol: 1,
+            memory_budget: postura_sqp::DEFAULT_MEMORY_BUDGET,
         }
     }
 }
@@ -96,6 +100,10 @@ pub const OPTION_HELP: &[(&str, &str)] = &[
     (
         "wantsol",
         "AMPL wantsol bits: 2 print primal values, 4 print duals, 8 no message",
+    ),
+    (
+        "memory_budget_mb",
+        "memory budget of the dense solver storage in MiB (default 4096)",
     ),
 ];
 
@@ -183,6 +191,7 @@ impl NlOptions {
             "objno" => self.objno = int()?,
             "relax_integrality" => self.relax_integrality = flag()?,
             "wantsol" => self.wantsol = int()? as u32,
+            "memory_budget_mb" => self.memory_budget = (int()? as u64).saturating_mul(1 << 20),
             _ => {
                 return Err(NlError::BadOption {
                     key: key.to_string(),
@@ -384,6 +393,11 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
             model.var_lower[j], model.var_upper[j]
         )));
     }
+    let rows = (0..model.n_cons())
+        .filter(|&i| model.con_lower[i] > f64::NEG_INFINITY || model.con_upper[i] < f64::INFINITY)
+        .count();
+    postura_sqp::check_memory(n, rows, opts.memory_budget)
+        .map_err(|e| NlError::Problem(e.to_string()))?;
     let eval: Shared = Arc::new(Mutex::new(Evaluator::new(model)));
     let problem_error = |e: postura_sqp::ProblemError| NlError::Problem(e.to_string());
     let mut b = ProblemBuilder::new();

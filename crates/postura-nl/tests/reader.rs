@@ -345,7 +345,8 @@ fn malformed_files_are_reported() {
     assert!(err.to_string().contains("before its definition"), "{err}");
     // A header claiming absurd sizes.
     let err = parse_nl(b"g3 1 1 0\n 2000000000 0 1 0 0\n 0 0\n 0 0\n 0 0 0\n 0 0 0 1\n 0 0 0 0 0\n 0 0\n 0 0\n 0 0 0 0 0\n").unwrap_err();
-    assert!(err.to_string().contains("claims"), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains("too large") && msg.contains("line 2"), "{msg}");
 }
 
 #[test]

@@ -10,12 +10,13 @@
 //! links (exact for the smooth parts of the distance between convex shapes).
 use crate::error::RobotError;
 use crate::kinematics::Data;
-use crate::model::{GeometrySpec, Model};
+use crate::model::{CollisionMeshes, GeometrySpec, Model};
 use crate::stl::read_stl_vertices;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use parry3d_f64::math::{Matrix as PMat3, Pose as PPose, Rotation as PRot, Vector as PVec};
 use parry3d_f64::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Shape};
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 
 /// Which shape to build for each link.
@@ -32,7 +33,9 @@ pub enum ShapeKind {
 pub struct CollisionOptions {
     /// Shape family.
     pub kind: ShapeKind,
-    /// Skip links whose meshes are missing or not STL instead of failing.
+    /// Skip links whose meshes cannot be used instead of failing (as
+    /// [`crate::CollisionMeshes::Skip`] in the load options does); the skipped links are
+    /// listed in [`CollisionModel::skipped`].
     pub skip_unusable_meshes: bool,
 }
 
@@ -123,6 +126,7 @@ pub struct DistanceResult {
 pub struct CollisionModel {
     shapes: Vec<LinkShape>,
     pairs: Vec<(usize, usize)>,
+    skipped: Vec<String>,
 }
 
 fn pv(v: &Vector3<f64>) -> PVec {
@@ -144,6 +148,46 @@ fn ppose(r: &Matrix3<f64>, t: &Vector3<f64>) -> PPose {
         r[(2, 2)],
     ]);
     PPose::from_parts(pv(t), PRot::from_mat3(&m).normalize())
+}
+
+/// Reads the vertices of the mesh `uri` of `link`: any mesh that cannot be used is a
+/// [`RobotError::MissingMesh`] or [`RobotError::BadMesh`] naming the link and the path.
+fn read_mesh(model: &Model, link: &str, uri: &str) -> Result<Vec<Vector3<f64>>, RobotError> {
+    let bad = |path: PathBuf, reason: String| RobotError::BadMesh {
+        link: link.to_string(),
+        path,
+        reason,
+    };
+    if let Some((scheme, _)) = uri.split_once("://") {
+        if !matches!(scheme, "package" | "file") {
+            return Err(bad(
+                uri.into(),
+                format!("`{scheme}://` URIs are not fetched (give a local file)"),
+            ));
+        }
+    }
+    let path = model.resolve_mesh(link, uri)?;
+    if path.is_dir() {
+        return Err(bad(path, "is a directory, not a mesh file".into()));
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    if ext != "stl" {
+        let what = match ext.as_str() {
+            "dae" => "COLLADA (.dae) is not supported yet",
+            "obj" => "OBJ is not supported yet",
+            _ => "unsupported mesh format",
+        };
+        return Err(bad(
+            path,
+            format!("{what}: only STL is read; give the link a primitive collision geometry, or skip unusable meshes explicitly"),
+        ));
+    }
+    let bytes = std::fs::read(&path).map_err(|e| bad(path.clone(), format!("cannot read: {e}")))?;
+    read_stl_vertices(&bytes).map_err(|reason| bad(path, reason))
 }
 
 /// Points sampling a collision element (element geometry mapped to the link frame).
@@ -194,29 +238,7 @@ fn element_points(
         }
         GeometrySpec::Sphere { radius } => ball(Vector3::zeros(), *radius, &mut local),
         GeometrySpec::Mesh { uri, scale } => {
-            let path = model.resolve_mesh(link, uri)?;
-            let ext = path
-                .extension()
-                .and_then(|e| e.to_str())
-                .unwrap_or("")
-                .to_ascii_lowercase();
-            if ext != "stl" {
-                return Err(RobotError::BadMesh {
-                    link: link.to_string(),
-                    path,
-                    reason: "unsupported mesh format (only STL is read; give the link a primitive collision geometry)"
-                        .into(),
-                });
-            }
-            let bytes = std::fs::read(&path).map_err(|source| RobotError::Io {
-                path: path.clone(),
-                source,
-            })?;
-            let v = read_stl_vertices(&bytes).map_err(|reason| RobotError::BadMesh {
-                link: link.to_string(),
-                path: path.clone(),
-                reason,
-            })?;
+            let v = read_mesh(model, link, uri)?;
             // Deduplicate (STL repeats every shared vertex).
             let mut seen = HashMap::new();
             for p in v {
@@ -396,6 +418,7 @@ impl CollisionModel {
     /// (one joint apart) and the SRDF-disabled pairs.
     pub fn build(model: &Model, options: CollisionOptions) -> Result<CollisionModel, RobotError> {
         let mut shapes = Vec::new();
+        let mut skipped = Vec::new();
         for (li, l) in model.links().iter().enumerate() {
             if l.collisions.is_empty() {
                 continue;
@@ -420,7 +443,13 @@ impl CollisionModel {
                     err,
                     RobotError::MissingMesh { .. } | RobotError::BadMesh { .. }
                 );
-                if options.skip_unusable_meshes && unusable {
+                let skip = options.skip_unusable_meshes
+                    || model.collision_meshes() == CollisionMeshes::Skip;
+                if skip && unusable {
+                    skipped.push(format!(
+                        "collision meshes skipped: link `{}` has no collision shape ({err})",
+                        l.name
+                    ));
                     continue;
                 }
                 return Err(err);
@@ -446,7 +475,16 @@ impl CollisionModel {
             };
             shapes.push(LinkShape { link: li, shape });
         }
-        Ok(Self::from_shapes(model, shapes))
+        let mut cm = Self::from_shapes(model, shapes);
+        cm.skipped = skipped;
+        Ok(cm)
+    }
+
+    /// One warning per link left out of collision because its meshes cannot be used
+    /// (only under [`crate::CollisionMeshes::Skip`] or
+    /// [`CollisionOptions::skip_unusable_meshes`]), naming the link and the mesh path.
+    pub fn skipped(&self) -> &[String] {
+        &self.skipped
     }
 
     /// A collision model from given link shapes (pairs computed as in [`CollisionModel::build`]).
@@ -468,7 +506,11 @@ impl CollisionModel {
                 pairs.push((i, j));
             }
         }
-        CollisionModel { shapes, pairs }
+        CollisionModel {
+            shapes,
+            pairs,
+            skipped: Vec::new(),
+        }
     }
 
     /// The shapes.

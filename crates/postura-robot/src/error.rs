@@ -18,6 +18,14 @@ pub enum RobotError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// A `builtin:NAME` robot that does not exist.
+    #[error("unknown built-in robot `builtin:{name}` (built-in robots: {})", known.join(", "))]
+    UnknownBuiltin {
+        /// The name after `builtin:`.
+        name: String,
+        /// The built-in robots that exist.
+        known: Vec<String>,
+    },
     /// A link name that the model does not know.
     #[error("unknown link `{0}`")]
     UnknownLink(String),

@@ -41,6 +41,7 @@ pub mod srdf;
 pub mod statics;
 mod stl;
 mod urdf;
+mod xml;
 
 pub use collision::{
     fit_capsule, shape_distance, CollisionModel, CollisionOptions, ConvexShape, DistanceResult,
@@ -49,12 +50,15 @@ pub use collision::{
 pub use error::RobotError;
 pub use kinematics::Data;
 pub use model::{
-    CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
+    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
     LoadOptions, Model, RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};
 pub use stl::read_stl_vertices;
+
+/// The names of the built-in robots (`builtin:NAME`).
+pub const BUILTIN_ROBOTS: &[&str] = &["humanoid"];
 
 /// Loads a robot by name: `builtin:humanoid` or a URDF path (with the SRDF, if given).
 pub fn load_robot(
@@ -62,15 +66,38 @@ pub fn load_robot(
     srdf: Option<&std::path::Path>,
     root: RootKind,
 ) -> Result<Model, RobotError> {
-    if spec == "builtin:humanoid" {
-        return humanoid::model(root);
-    }
-    let mut opts = LoadOptions {
+    let opts = LoadOptions {
         root,
         ..LoadOptions::default()
     };
+    load_robot_with(spec, srdf, &opts)
+}
+
+/// Loads a robot by name with explicit options: `builtin:NAME` (one of
+/// [`BUILTIN_ROBOTS`]) or a URDF path. An SRDF file given here replaces the options'
+/// SRDF text and, for a built-in robot, its own SRDF.
+pub fn load_robot_with(
+    spec: &str,
+    srdf: Option<&std::path::Path>,
+    options: &LoadOptions,
+) -> Result<Model, RobotError> {
+    let mut opts = options.clone();
     if let Some(s) = srdf {
         opts = opts.with_srdf_file(s)?;
+    }
+    if let Some(name) = spec.strip_prefix("builtin:") {
+        return match name {
+            "humanoid" => {
+                if opts.srdf_xml.is_none() {
+                    opts.srdf_xml = Some(humanoid::srdf());
+                }
+                Model::from_urdf_str(&humanoid::urdf(), &opts)
+            }
+            _ => Err(RobotError::UnknownBuiltin {
+                name: name.to_string(),
+                known: BUILTIN_ROBOTS.iter().map(|n| format!("builtin:{n}")).collect(),
+            }),
+        };
     }
     Model::from_urdf_file(spec, &opts)
 }

@@ -189,6 +189,21 @@ pub struct LoadOptions {
     pub mesh_root: Option<PathBuf>,
     /// SRDF text (disabled collision pairs, named postures), if any.
     pub srdf_xml: Option<String>,
+    /// What a collision mesh that cannot be used does (default: an error).
+    pub collision_meshes: CollisionMeshes,
+}
+
+/// How collision meshes that cannot be used (missing, empty, corrupt, unreadable, not
+/// STL, a directory, a URL, an unresolved `package://`) are treated when the collision
+/// model is built.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CollisionMeshes {
+    /// Such a mesh is an error naming the link and the path.
+    #[default]
+    Require,
+    /// The link's mesh elements are left out of collision, and each skipped link is
+    /// listed in [`crate::CollisionModel::skipped`] for the caller to print.
+    Skip,
 }
 
 impl Default for LoadOptions {
@@ -198,6 +213,7 @@ impl Default for LoadOptions {
             gravity: Vector3::new(0.0, 0.0, -9.81),
             mesh_root: None,
             srdf_xml: None,
+            collision_meshes: CollisionMeshes::Require,
         }
     }
 }
@@ -205,14 +221,23 @@ impl Default for LoadOptions {
 impl LoadOptions {
     /// Reads an SRDF file into the options.
     pub fn with_srdf_file(mut self, path: impl AsRef<Path>) -> Result<Self, RobotError> {
-        let p = path.as_ref();
-        let text = std::fs::read_to_string(p).map_err(|source| RobotError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?;
-        self.srdf_xml = Some(text);
+        self.srdf_xml = Some(read_text(path.as_ref())?);
         Ok(self)
     }
+}
+
+/// Reads a text file; a directory is reported as such.
+fn read_text(p: &Path) -> Result<String, RobotError> {
+    if p.is_dir() {
+        return Err(RobotError::Io {
+            path: p.to_path_buf(),
+            source: std::io::Error::other("is a directory, not a file"),
+        });
+    }
+    std::fs::read_to_string(p).map_err(|source| RobotError::Io {
+        path: p.to_path_buf(),
+        source,
+    })
 }
 
 /// The immutable robot model (share it with `Arc`; it is `Send + Sync`). All
@@ -240,6 +265,8 @@ pub struct Model {
     pub(crate) postures: Vec<(String, Vec<f64>)>,
     pub(crate) mesh_roots: Vec<PathBuf>,
     pub(crate) manifold: ManifoldRef,
+    pub(crate) warnings: Vec<String>,
+    pub(crate) collision_meshes: CollisionMeshes,
 }
 
 impl Model {
@@ -249,10 +276,7 @@ impl Model {
         options: &LoadOptions,
     ) -> Result<Model, RobotError> {
         let p = path.as_ref();
-        let text = std::fs::read_to_string(p).map_err(|source| RobotError::Io {
-            path: p.to_path_buf(),
-            source,
-        })?;
+        let text = read_text(p)?;
         let mut opts = options.clone();
         if opts.mesh_root.is_none() {
             let dir = p
@@ -284,9 +308,21 @@ impl Model {
         mesh_roots: Vec<PathBuf>,
     ) -> Result<Model, RobotError> {
         check_finite("gravity", options.gravity.as_slice())?;
+        // The flat scan runs first: the recursive parser below would overflow the stack
+        // on a deeply nested document.
+        let tags = crate::xml::tags(xml).map_err(RobotError::MalformedUrdf)?;
+        crate::xml::check_nesting(&tags).map_err(RobotError::MalformedUrdf)?;
+        let without_limit = crate::urdf::joints_without_limit(&tags);
         let robot =
             urdf_rs::read_from_string(xml).map_err(|e| RobotError::MalformedUrdf(e.to_string()))?;
-        let mut m = crate::urdf::build_model(&robot, options.root, options.gravity, mesh_roots)?;
+        let mut m = crate::urdf::build_model(
+            &robot,
+            options.root,
+            options.gravity,
+            mesh_roots,
+            &without_limit,
+        )?;
+        m.collision_meshes = options.collision_meshes;
         if let Some(srdf) = &options.srdf_xml {
             let s = Srdf::parse(srdf)?;
             m.apply_srdf(&s)?;
@@ -294,34 +330,106 @@ impl Model {
         Ok(m)
     }
 
+    /// Applies an SRDF: disabled collision pairs and named postures. An SRDF is often
+    /// shared by a family of models (full / reduced), so pairs and joints naming what this
+    /// model lacks are skipped with a warning ([`Model::warnings`]); an SRDF naming no link
+    /// and no joint of the model (one for another robot) is an error, and so is a
+    /// group-state value outside its joint's limits.
     pub(crate) fn apply_srdf(&mut self, s: &Srdf) -> Result<(), RobotError> {
+        let mut known = 0usize;
+        let mut unknown_links = std::collections::BTreeSet::new();
         for (a, b) in &s.disabled {
-            // An SRDF is often shared by a family of models (full / reduced): pairs naming
-            // links this model does not have are skipped.
-            if let (Some(&i), Some(&j)) = (self.link_by_name.get(a), self.link_by_name.get(b)) {
-                if i != j {
-                    self.disabled_pairs.push((i.min(j), i.max(j)));
+            match (self.link_by_name.get(a), self.link_by_name.get(b)) {
+                (Some(&i), Some(&j)) => {
+                    known += 1;
+                    if i != j {
+                        self.disabled_pairs.push((i.min(j), i.max(j)));
+                    }
+                }
+                (ia, ib) => {
+                    known += usize::from(ia.is_some() || ib.is_some());
+                    for (n, i) in [(a, ia), (b, ib)] {
+                        if i.is_none() {
+                            unknown_links.insert(n.clone());
+                        }
+                    }
                 }
             }
         }
         self.disabled_pairs.sort_unstable();
         self.disabled_pairs.dedup();
+        let mut unknown_joints = std::collections::BTreeSet::new();
         for (name, values) in &s.states {
             let mut x = self.neutral_configuration();
             let off = self.base_repr();
             let mut any = false;
             for (j, v) in values {
-                if let Some(&k) = self.joint_by_name.get(j) {
-                    x[off + k] = *v;
-                    any = true;
+                let Some(&k) = self.joint_by_name.get(j) else {
+                    unknown_joints.insert(j.clone());
+                    continue;
+                };
+                let info = &self.joints[k];
+                if *v < info.lower || *v > info.upper {
+                    return Err(RobotError::InvalidValue {
+                        field: format!(
+                            "SRDF group_state `{name}`: joint `{j}` (limits [{}, {}])",
+                            info.lower, info.upper
+                        ),
+                        value: v.to_string(),
+                    });
                 }
+                x[off + k] = *v;
+                any = true;
+                known += 1;
             }
             if any {
                 self.postures.retain(|(n, _)| n != name);
                 self.postures.push((name.clone(), x));
             }
         }
+        let named = s.disabled.len() + s.states.iter().map(|(_, v)| v.len()).sum::<usize>();
+        if named > 0 && known == 0 {
+            return Err(RobotError::MalformedSrdf(format!(
+                "the SRDF (robot `{}`) names no link and no joint of robot `{}`: is it for another robot?",
+                s.robot_name, self.name
+            )));
+        }
+        let list = |set: &std::collections::BTreeSet<String>| {
+            let v: Vec<&str> = set.iter().map(String::as_str).take(8).collect();
+            let more = set.len().saturating_sub(8);
+            if more > 0 {
+                format!("{} and {more} more", v.join(", "))
+            } else {
+                v.join(", ")
+            }
+        };
+        if !unknown_links.is_empty() {
+            self.warnings.push(format!(
+                "SRDF: {} link name(s) of <disable_collisions> not in robot `{}`, pairs skipped: {}",
+                unknown_links.len(),
+                self.name,
+                list(&unknown_links)
+            ));
+        }
+        if !unknown_joints.is_empty() {
+            self.warnings.push(format!(
+                "SRDF: {} joint name(s) of <group_state> not in robot `{}`, values skipped: {}",
+                unknown_joints.len(),
+                self.name,
+                list(&unknown_joints)
+            ));
+        }
         Ok(())
+    }
+
+    /// Warnings collected while loading (SRDF entries naming what the model lacks).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// How collision meshes that cannot be used are treated (from [`LoadOptions`]).
+    pub fn collision_meshes(&self) -> CollisionMeshes {
+        self.collision_meshes
     }
 
     /// Robot name from the URDF.
@@ -517,10 +625,13 @@ impl Model {
         let mut x = self.neutral_configuration();
         if self.is_free_flyer() {
             let n = rotation_wxyz.iter().map(|a| a * a).sum::<f64>().sqrt();
-            if n < 1e-9 {
+            if !(n.is_finite() && n >= 1e-9) {
                 return Err(RobotError::InvalidValue {
                     field: "base rotation_wxyz".into(),
-                    value: format!("{rotation_wxyz:?} (zero quaternion)"),
+                    value: format!(
+                        "{rotation_wxyz:?} ({} quaternion)",
+                        if n.is_finite() { "zero" } else { "overflowing" }
+                    ),
                 });
             }
             x[..3].copy_from_slice(&translation);

@@ -17,6 +17,7 @@ use std::collections::BTreeMap;
 
 /// Base placement in a posture file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BasePlacement {
     /// World translation of the root link.
     pub translation: [f64; 3],
@@ -27,6 +28,7 @@ pub struct BasePlacement {
 /// A posture file: `{"base": {...}, "joints": {name: value}}` (base optional; ignored
 /// for a fixed base).
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PostureFile {
     /// Base placement (identity when absent).
     #[serde(default)]
@@ -38,6 +40,7 @@ pub struct PostureFile {
 
 /// One external wrench in a file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct WrenchSpec {
     /// Link name.
     pub link: String,
@@ -80,7 +83,13 @@ pub struct StaticsReport {
     pub link_placements_world: Ordered<LinkPlacement>,
     /// Every movable joint, in model order.
     pub joint_torques: Ordered<f64>,
+    /// Warnings for the caller to print (joints outside their limits); not serialized.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
 }
+
+/// Largest unit-norm error accepted in a posture file's quaternion.
+const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
 impl PostureFile {
     /// Parses a posture document.
@@ -90,6 +99,31 @@ impl PostureFile {
             reason: e.to_string(),
         })
     }
+    /// Checks the posture against `model`: a unit quaternion (within
+    /// 1e-3), known joints; returns one warning per joint outside its limits.
+    pub fn check(&self, model: &Model) -> Result<Vec<String>, RobotError> {
+        if let Some(b) = &self.base {
+            let n = b.rotation_wxyz.iter().map(|a| a * a).sum::<f64>().sqrt();
+            if !((n - 1.0).abs() <= QUATERNION_NORM_TOLERANCE) {
+                return Err(RobotError::InvalidValue {
+                    field: "base.rotation_wxyz (must be a unit quaternion)".into(),
+                    value: format!("{:?} (norm {n})", b.rotation_wxyz),
+                });
+            }
+        }
+        let mut warnings = Vec::new();
+        for (name, &v) in &self.joints {
+            let j = &model.joints()[model.joint_index(name)?];
+            if v < j.lower || v > j.upper {
+                warnings.push(format!(
+                    "joint `{name}` = {v} is outside its limits [{}, {}]",
+                    j.lower, j.upper
+                ));
+            }
+        }
+        Ok(warnings)
+    }
+
     /// The configuration vector of this posture for `model`.
     pub fn configuration(&self, model: &Model) -> Result<Vec<f64>, RobotError> {
         let (t, q) = match &self.base {
@@ -109,12 +143,34 @@ pub fn wrenches_from_json(text: &str) -> Result<Vec<WrenchSpec>, RobotError> {
     })
 }
 
+/// A report whose numbers overflowed (inputs near the largest `f64`) is an error: JSON
+/// would print `null`.
+fn check_report_finite(r: &StaticsReport) -> Result<(), RobotError> {
+    let overflow = |what: &str, name: &str| RobotError::InvalidValue {
+        field: format!("{what} `{name}`"),
+        value: "not finite: the posture or wrenches overflow (values too large)".into(),
+    };
+    for (name, p) in &r.link_placements_world.0 {
+        let all = p.translation.iter().chain(p.rotation.iter().flatten());
+        if !all.into_iter().all(|v| v.is_finite()) {
+            return Err(overflow("placement of link", name));
+        }
+    }
+    for (name, t) in &r.joint_torques.0 {
+        if !t.is_finite() {
+            return Err(overflow("torque of joint", name));
+        }
+    }
+    Ok(())
+}
+
 /// Forward kinematics and inverse statics for a posture and world wrenches.
 pub fn evaluate_statics(
     model: &Model,
     posture: &PostureFile,
     wrenches: &[WrenchSpec],
 ) -> Result<StaticsReport, RobotError> {
+    let warnings = posture.check(model)?;
     let x = posture.configuration(model)?;
     let mut data = Data::new(model);
     model.forward_kinematics(&mut data, &x)?;
@@ -153,8 +209,11 @@ pub fn evaluate_statics(
         .enumerate()
         .map(|(j, info)| (info.name.clone(), tau[b + j]))
         .collect();
-    Ok(StaticsReport {
+    let report = StaticsReport {
         link_placements_world: Ordered(placements),
         joint_torques: Ordered(torques),
-    })
+        warnings,
+    };
+    check_report_finite(&report)?;
+    Ok(report)
 }

@@ -2,123 +2,50 @@
 //! `<group_state name group><joint name value/></group_state>` (named postures such as
 //! Talos' `half_sitting`). Other elements are ignored.
 use crate::error::RobotError;
+use crate::xml;
 
 /// The parts of an SRDF that the model uses.
 #[derive(Debug, Clone, Default)]
 pub struct Srdf {
+    /// The `name` of the `<robot>` element.
+    pub robot_name: String,
     /// Link pairs never checked for self-collision.
     pub disabled: Vec<(String, String)>,
     /// Named joint-value sets.
     pub states: Vec<(String, Vec<(String, f64)>)>,
 }
 
-struct Tag<'a> {
-    name: &'a str,
-    closing: bool,
-    self_closing: bool,
-    attrs: Vec<(&'a str, String)>,
-}
-
-fn unescape(s: &str) -> String {
-    s.replace("&lt;", "<")
-        .replace("&gt;", ">")
-        .replace("&quot;", "\"")
-        .replace("&apos;", "'")
-        .replace("&amp;", "&")
-}
-
-fn parse_tag(body: &str) -> Result<Tag<'_>, RobotError> {
-    let (closing, body) = match body.strip_prefix('/') {
-        Some(b) => (true, b),
-        None => (false, body),
-    };
-    let (self_closing, body) = match body.strip_suffix('/') {
-        Some(b) => (true, b),
-        None => (false, body),
-    };
-    let body = body.trim();
-    let name_end = body.find(|c: char| c.is_whitespace()).unwrap_or(body.len());
-    let name = &body[..name_end];
-    let mut rest = body[name_end..].trim_start();
-    let mut attrs = Vec::new();
-    while !rest.is_empty() {
-        let eq = rest.find('=').ok_or_else(|| {
-            RobotError::MalformedSrdf(format!("attribute without value in <{name} ...>"))
-        })?;
-        let key = rest[..eq].trim();
-        let after = rest[eq + 1..].trim_start();
-        let quote = after
-            .chars()
-            .next()
-            .filter(|c| *c == '"' || *c == '\'')
-            .ok_or_else(|| {
-                RobotError::MalformedSrdf(format!("unquoted attribute `{key}` in <{name}>"))
-            })?;
-        let close = after[1..].find(quote).ok_or_else(|| {
-            RobotError::MalformedSrdf(format!("unterminated attribute `{key}` in <{name}>"))
-        })?;
-        attrs.push((key, unescape(&after[1..1 + close])));
-        rest = after[close + 2..].trim_start();
-    }
-    Ok(Tag {
-        name,
-        closing,
-        self_closing,
-        attrs,
-    })
+fn bad(msg: String) -> RobotError {
+    RobotError::MalformedSrdf(msg)
 }
 
 impl Srdf {
-    /// Parses SRDF text.
+    /// Parses SRDF text. Errors name the line.
     pub fn parse(text: &str) -> Result<Srdf, RobotError> {
+        let tags = xml::tags(text).map_err(bad)?;
+        xml::check_nesting(&tags).map_err(bad)?;
         let mut out = Srdf::default();
-        let mut rest = text;
         let mut state: Option<(String, Vec<(String, f64)>)> = None;
         let mut saw_robot = false;
-        while let Some(lt) = rest.find('<') {
-            rest = &rest[lt..];
-            if let Some(r) = rest.strip_prefix("<!--") {
-                let end = r
-                    .find("-->")
-                    .ok_or_else(|| RobotError::MalformedSrdf("unterminated comment".into()))?;
-                rest = &r[end + 3..];
-                continue;
-            }
-            if let Some(r) = rest.strip_prefix("<?") {
-                let end = r.find("?>").ok_or_else(|| {
-                    RobotError::MalformedSrdf("unterminated processing instruction".into())
-                })?;
-                rest = &r[end + 2..];
-                continue;
-            }
-            let gt = rest
-                .find('>')
-                .ok_or_else(|| RobotError::MalformedSrdf("unterminated tag".into()))?;
-            let tag = parse_tag(&rest[1..gt])?;
-            rest = &rest[gt + 1..];
-            let attr = |k: &str| {
-                tag.attrs
-                    .iter()
-                    .find(|(a, _)| *a == k)
-                    .map(|(_, v)| v.clone())
-            };
+        for tag in &tags {
+            let line = tag.line;
+            let attr = |k: &str| tag.attr(k).map(str::to_string);
             match (tag.name, tag.closing) {
-                ("robot", false) => saw_robot = true,
-                ("disable_collisions", false) => {
-                    let (a, b) = (attr("link1"), attr("link2"));
-                    match (a, b) {
-                        (Some(a), Some(b)) => out.disabled.push((a, b)),
-                        _ => {
-                            return Err(RobotError::MalformedSrdf(
-                                "<disable_collisions> without link1/link2".into(),
-                            ))
-                        }
-                    }
+                ("robot", false) => {
+                    saw_robot = true;
+                    out.robot_name = attr("name").unwrap_or_default();
                 }
+                ("disable_collisions", false) => match (attr("link1"), attr("link2")) {
+                    (Some(a), Some(b)) => out.disabled.push((a, b)),
+                    _ => {
+                        return Err(bad(format!(
+                            "line {line}: <disable_collisions> without link1/link2"
+                        )))
+                    }
+                },
                 ("group_state", false) => {
-                    let name = attr("name").ok_or_else(|| {
-                        RobotError::MalformedSrdf("<group_state> without name".into())
-                    })?;
+                    let name = attr("name")
+                        .ok_or_else(|| bad(format!("line {line}: <group_state> without name")))?;
                     if tag.self_closing {
                         out.states.push((name, Vec::new()));
                     } else {
@@ -136,20 +63,17 @@ impl Srdf {
                 }
                 ("joint", false) => {
                     if let Some((_, vals)) = state.as_mut() {
-                        let n = attr("name").ok_or_else(|| {
-                            RobotError::MalformedSrdf("<joint> without name".into())
-                        })?;
+                        let n = attr("name")
+                            .ok_or_else(|| bad(format!("line {line}: <joint> without name")))?;
                         let v = attr("value").ok_or_else(|| {
-                            RobotError::MalformedSrdf(format!("<joint name=\"{n}\"> without value"))
+                            bad(format!("line {line}: <joint name=\"{n}\"> without value"))
                         })?;
                         let first = v.split_whitespace().next().unwrap_or("");
                         let x: f64 = first.parse().map_err(|_| {
-                            RobotError::MalformedSrdf(format!("joint `{n}`: bad value `{v}`"))
+                            bad(format!("line {line}: joint `{n}`: bad value `{v}`"))
                         })?;
                         if !x.is_finite() {
-                            return Err(RobotError::MalformedSrdf(format!(
-                                "joint `{n}`: non-finite value"
-                            )));
+                            return Err(bad(format!("line {line}: joint `{n}`: non-finite value")));
                         }
                         vals.push((n, x));
                     }
@@ -158,7 +82,7 @@ impl Srdf {
             }
         }
         if !saw_robot {
-            return Err(RobotError::MalformedSrdf("no <robot> element".into()));
+            return Err(bad("no <robot> element".into()));
         }
         Ok(out)
     }

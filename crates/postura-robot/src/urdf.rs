@@ -6,7 +6,7 @@ use crate::model::{
 };
 use crate::spatial::rpy_to_matrix;
 use nalgebra::{Matrix3, Vector3};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::PathBuf;
 
 fn finite3(field: impl Fn() -> String, v: [f64; 3]) -> Result<Vector3<f64>, RobotError> {
@@ -76,12 +76,97 @@ fn geometry(link: &str, g: &urdf_rs::Geometry) -> Result<GeometrySpec, RobotErro
     })
 }
 
-/// Converts a parsed URDF into a model.
+/// Names of the `<joint type=...>` elements without a `<limit>` child (the parsed URDF
+/// cannot tell: its limit then reads as all zeros).
+pub(crate) fn joints_without_limit(tags: &[crate::xml::Tag<'_>]) -> HashSet<String> {
+    let mut out = HashSet::new();
+    let mut current: Option<(&str, bool)> = None;
+    for t in tags {
+        match (t.name, t.closing) {
+            ("joint", false) if t.attr("type").is_some() => {
+                let name = t.attr("name").unwrap_or("");
+                if t.self_closing {
+                    out.insert(name.to_string());
+                } else {
+                    current = Some((name, false));
+                }
+            }
+            ("limit", false) => {
+                if let Some(c) = current.as_mut() {
+                    c.1 = true;
+                }
+            }
+            ("joint", true) => {
+                if let Some((name, false)) = current.take() {
+                    out.insert(name.to_string());
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Checks an inertia tensor (about the centre of mass): finite and positive
+/// semi-definite (all zeros is a massless or point-mass link).
+fn check_inertia(link: &str, i: &urdf_rs::Inertia) -> Result<Matrix3<f64>, RobotError> {
+    let vals = [i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
+    let bad = |why: &str| RobotError::InvalidValue {
+        field: format!("<inertia> of link `{link}` ({why})"),
+        value: format!(
+            "ixx={} ixy={} ixz={} iyy={} iyz={} izz={}",
+            i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz
+        ),
+    };
+    if vals.iter().any(|v| !v.is_finite()) {
+        return Err(bad("non-finite"));
+    }
+    let m = Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
+    let scale = vals.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    if scale > 0.0 {
+        let ev = m.symmetric_eigenvalues();
+        if ev.min() < -1e-9 * scale {
+            return Err(bad("not positive semi-definite"));
+        }
+    }
+    Ok(m)
+}
+
+/// Checks a joint's `<limit>`: required for revolute and prismatic joints, effort and
+/// velocity non-negative (0 or absent reads as "no limit").
+fn check_limit(
+    jn: &str,
+    kind: JointKind,
+    lim: &urdf_rs::JointLimit,
+    without_limit: &HashSet<String>,
+) -> Result<(), RobotError> {
+    if kind != JointKind::Continuous && without_limit.contains(jn) {
+        return Err(RobotError::InvalidValue {
+            field: format!("joint `{jn}` ({})", kind.urdf_name()),
+            value: "no <limit> element (the URDF specification requires one for revolute and prismatic joints)".into(),
+        });
+    }
+    for (what, v) in [("effort", lim.effort), ("velocity", lim.velocity)] {
+        if v.is_nan() || v < 0.0 {
+            return Err(RobotError::InvalidValue {
+                field: format!("<limit {what}> of joint `{jn}`"),
+                value: v.to_string(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Converts a parsed URDF into a model; `without_limit` lists the joints that have no
+/// `<limit>` element ([`joints_without_limit`]).
 pub(crate) fn build_model(
     robot: &urdf_rs::Robot,
     root: RootKind,
     gravity: Vector3<f64>,
     mesh_roots: Vec<PathBuf>,
+    without_limit: &HashSet<String>,
 ) -> Result<Model, RobotError> {
     if robot.links.is_empty() {
         return Err(RobotError::MalformedUrdf("no <link> element".into()));
@@ -196,17 +281,7 @@ pub(crate) fn build_model(
                 || format!("inertial origin of link `{name}`"),
                 &l.inertial.origin,
             )?;
-            let i = &l.inertial.inertia;
-            let vals = [i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz];
-            if vals.iter().any(|v| !v.is_finite()) {
-                return Err(RobotError::InvalidValue {
-                    field: format!("inertia of link `{name}`"),
-                    value: format!("{vals:?}"),
-                });
-            }
-            let local = Matrix3::new(
-                i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
-            );
+            let local = check_inertia(&name, &l.inertial.inertia)?;
             LinkInertial {
                 mass: m,
                 com: c,
@@ -268,6 +343,7 @@ pub(crate) fn build_model(
                         });
                     }
                     let lim = &j.limit;
+                    check_limit(&jn, kind, lim, without_limit)?;
                     let (lower, upper) = if kind == JointKind::Continuous {
                         (f64::NEG_INFINITY, f64::INFINITY)
                     } else {
@@ -383,6 +459,8 @@ pub(crate) fn build_model(
         postures: Vec::new(),
         mesh_roots,
         manifold: postura_manifold::make::real(0),
+        warnings: Vec::new(),
+        collision_meshes: Default::default(),
     };
     m.finish();
     Ok(m)

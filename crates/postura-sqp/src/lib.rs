@@ -46,6 +46,7 @@ mod fallback;
 mod filter;
 mod hessian;
 mod linear;
+pub mod memory;
 mod problem;
 mod result;
 mod settings;
@@ -57,6 +58,7 @@ pub use error::ProblemError;
 pub use fallback::{FallbackSolver, NoSettings};
 pub use filter::Filter;
 pub use linear::LinearFunction;
+pub use memory::{check_memory, TooLarge, DEFAULT_MEMORY_BUDGET};
 pub use problem::{
     zero_jacobian, Args, Function, FunctionId, JacobianSpace, OwnedArgs, Problem, ProblemBuilder,
     Variable, VariableId,

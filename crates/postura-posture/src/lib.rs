@@ -1,0 +1,31 @@
+//! The posture generator (paper Sec. I, IV-C, V): describe robots, environment,
+//! contacts, tasks and costs — in Rust ([`PostureSpec`]) or in a TOML scenario
+//! ([`parse_scenario`]) — and get a feasible static posture with its contact forces.
+//!
+//! ```no_run
+//! use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
+//! let spec = parse_scenario(DEFAULT_SCENARIO, "default", &ScenarioOptions::default()).unwrap();
+//! let mut problem = spec.build().unwrap();
+//! let solution = problem.solve();
+//! println!("{}", solution.summary());
+//! ```
+
+pub mod build;
+pub mod functions;
+pub mod problem;
+pub mod scenario;
+pub mod settings;
+pub mod solution;
+pub mod state;
+
+pub use build::PostureProblem;
+pub use functions::Plane;
+pub use problem::{
+    ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, PostureError,
+    PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel,
+};
+pub use scenario::{
+    load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
+};
+pub use settings::PostureSettings;
+pub use solution::{ContactWrench, PostureSolution, RobotPosture};

@@ -11,7 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../fuzz"
 
-TARGETS="urdf srdf stl nl posture_json wrench_json"
+TARGETS="urdf srdf stl nl posture_json wrench_json scenario"
 TRIPLE="$(rustc -vV | sed -n 's/^host: //p')"
 export CARGO_TARGET_DIR="${POSTURA_FUZZ_TARGET_DIR:-$PWD/target}"
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
@@ -33,6 +33,7 @@ seed() {
   cp seeds/posture_json/* corpus/posture_json/ 2>/dev/null || true
   cp seeds/wrench_json/* corpus/wrench_json/ 2>/dev/null || true
   cp ../crates/postura-nl/tests/fixtures/*.nl corpus/nl/
+  cp ../examples/*.toml ../crates/postura-posture/src/default_scenario.toml corpus/scenario/
   if [ -d "$shared/robots" ]; then
     find "$shared/robots" -name '*.urdf' -size -40k -exec cp {} corpus/urdf/ \;
     find "$shared/robots" -name '*.srdf' -size -200k -exec cp {} corpus/srdf/ \;
@@ -56,8 +57,18 @@ case "${1:-}" in
   targets) echo "$TARGETS" ;;
   run) build; run "$2" "$3" "${@:4}" ;;
   smoke)
+    # Short runs on a scratch copy of the corpus; a crash fails the run.
     build
-    for t in $TARGETS; do run "$t" "${2:-20}" 2>&1 | tail -n 3; done
+    [ -d corpus ] || seed
+    for t in $TARGETS; do
+      [ -d "corpus/$t" ] || seed
+      if ! run "$t" "${2:-20}" > "target/smoke-$t.log" 2>&1; then
+        tail -n 30 "target/smoke-$t.log"
+        echo "fuzz target $t failed: see fuzz/artifacts/$t/"
+        exit 1
+      fi
+      echo "fuzz $t: $(grep -a -o 'stat::number_of_executed_units: [0-9]*' "target/smoke-$t.log" | tail -n 1)"
+    done
     ;;
   *) sed -n '2,12p' "$0"; exit 2 ;;
 esac

@@ -24,3 +24,19 @@ fi
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 cargo test --workspace
+
+# A short coverage-guided fuzzing run of every reader (docs/fuzzing.md) when the fuzzer
+# is available: its targets already built (scripts/fuzz.sh build), or POSTURA_FUZZ_SECONDS
+# set (which builds them: several minutes, hence not by default on a fresh clone).
+# POSTURA_FUZZ_SECONDS=0 skips it.
+fuzz_bin="fuzz/target/$(rustc -vV | sed -n 's/^host: //p')/release/urdf"
+fuzz_seconds="${POSTURA_FUZZ_SECONDS:-}"
+if [ "$fuzz_seconds" = "0" ]; then
+  echo "notice: fuzzing skipped (POSTURA_FUZZ_SECONDS=0)"
+elif ! command -v c++ >/dev/null 2>&1; then
+  echo "notice: fuzzing skipped (no C++ compiler for libFuzzer)"
+elif [ -n "$fuzz_seconds" ] || [ -x "$fuzz_bin" ]; then
+  bash scripts/fuzz.sh smoke "${fuzz_seconds:-20}"
+else
+  echo "notice: fuzzing skipped (targets not built: scripts/fuzz.sh build, or set POSTURA_FUZZ_SECONDS)"
+fi

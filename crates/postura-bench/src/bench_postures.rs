@@ -265,14 +265,9 @@ impl BenchRobot {
                 return Err(invalid(f, format!("half extents must be > 0, got {s:?}")));
             }
         }
-        let collision = CollisionModel::build(
-            &model,
-            CollisionOptions {
-                skip_unusable_meshes: true,
-                ..CollisionOptions::default()
-            },
-        )
-        .map_err(err)?;
+        // A mesh that cannot be used is an error: the benchmark's self-collision rows
+        // must not shrink silently.
+        let collision = CollisionModel::build(&model, CollisionOptions::default()).map_err(err)?;
         let (reference, reference_name) = match model.reference_posture("half_sitting") {
             Some(x) => (x.to_vec(), "half_sitting".to_string()),
             None => (model.neutral_configuration(), "neutral".to_string()),

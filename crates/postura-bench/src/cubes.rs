@@ -71,6 +71,7 @@ pub enum CubesError {
 
 /// A plane {n, d}: the points p with p·n = d; "above" means p·n ≥ d (Sec. VI-A).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Plane {
     /// Unit normal.
     pub n: [f64; 3],
@@ -80,6 +81,7 @@ pub struct Plane {
 
 /// A cube's pose: centre translation and rotation as a unit quaternion (w, x, y, z).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CubePose {
     /// Centre of the cube in world coordinates.
     pub t: [f64; 3],
@@ -89,6 +91,7 @@ pub struct CubePose {
 
 /// A separating plane between cubes `i` < `j`: cube i above it, cube j below it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SeparatingPlane {
     /// Index of the cube above the plane.
     pub i: usize,
@@ -102,6 +105,7 @@ pub struct SeparatingPlane {
 
 /// One instance: the initial cubes and separating planes (one per pair, in pair order).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CubeInstance {
     /// Initial poses, one per cube.
     pub cubes: Vec<CubePose>,
@@ -127,7 +131,18 @@ pub struct CubeSet {
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawFile {
+    /// Descriptive keys of the shared files, not used.
+    #[serde(default)]
+    #[allow(dead_code)]
+    problem: Option<serde_json::Value>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    box_half_width: Option<f64>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    cost: Option<serde_json::Value>,
     n_cubes: usize,
     cube_size: f64,
     box_planes: Vec<Plane>,
@@ -192,6 +207,9 @@ impl CubeSet {
             }
         }
         let n = raw.n_cubes;
+        if raw.instances.is_empty() {
+            return Err(field("instances".into(), "empty instance list".into()));
+        }
         let mut instances = raw.instances;
         for (k, inst) in instances.iter_mut().enumerate() {
             if inst.cubes.len() != n {

@@ -103,7 +103,7 @@ pub const OPTION_HELP: &[(&str, &str)] = &[
     ),
     (
         "memory_budget_mb",
-        "memory budget of the dense solver storage in MiB (default 4096)",
+        "memory budget of the dense solver storage in MiB (default 1024)",
     ),
 ];
 

@@ -406,10 +406,9 @@ impl PostureSpec {
             }
             let item = format!("robot '{}' collision", rs.name);
             if rs.collision.is_none() {
-                let opts = CollisionOptions {
-                    skip_unusable_meshes: true,
-                    ..CollisionOptions::default()
-                };
+                // Meshes that cannot be used are an error unless the model was loaded
+                // with CollisionMeshes::Skip.
+                let opts = CollisionOptions::default();
                 let cm = CollisionModel::build(&rs.model, opts).map_err(|source| {
                     PostureError::Robot {
                         item: item.clone(),
@@ -665,6 +664,14 @@ impl PostureSpec {
             }
         }
         let problem = b.build().map_err(pb("problem"))?;
+        // The solver's storage is dense: a problem beyond the memory budget is refused
+        // here, with its sizes and the memory it would need, instead of exhausting memory.
+        let n = postura_manifold::Manifold::tangent_size(problem.manifold());
+        postura_sqp::check_memory(n, problem.constraint_rows(), postura_sqp::DEFAULT_MEMORY_BUDGET)
+            .map_err(|e| PostureError::Invalid {
+                item: "problem".into(),
+                message: e.to_string(),
+            })?;
         Ok(PostureProblem {
             spec,
             problem,

@@ -66,7 +66,10 @@ use super::functions::Plane;
 use super::problem::*;
 use super::settings::PostureSettings;
 use nalgebra::{Matrix3, Vector3};
-use postura_robot::{load_robot, ConvexShape, Model, RootKind, WorldShape};
+use postura_robot::{
+    load_robot_with, CollisionMeshes, CollisionModel, CollisionOptions, ConvexShape, LoadOptions,
+    Model, RootKind, WorldShape,
+};
 use postura_sqp::{HessianMode, HessianUpdate, SqpSettings};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -158,6 +161,7 @@ struct RobotToml {
     torque_limits: bool,
     self_collision: Option<f64>,
     self_collision_activation: Option<f64>,
+    collision_meshes: Option<Spanned<String>>,
 }
 
 fn yes() -> bool {
@@ -244,6 +248,55 @@ struct CostToml {
 
 fn one() -> f64 {
     1.0
+}
+
+/// Largest number of faces of a linearized friction cone: each face is one constraint
+/// row per contact point, and the solver's storage is dense.
+pub const MAX_PYRAMID_FACES: usize = 64;
+
+/// True when the points (contact-frame corners) span a non-zero area.
+fn spans_area(p: &[Vector3<f64>]) -> bool {
+    let Some(first) = p.first() else {
+        return false;
+    };
+    let scale = p.iter().map(|q| (q - first).norm()).fold(0.0, f64::max);
+    if scale == 0.0 {
+        return false;
+    }
+    p.iter().any(|a| {
+        p.iter()
+            .any(|b| (a - first).cross(&(b - first)).norm() > 1e-9 * scale * scale)
+    })
+}
+
+/// The first shape field given to an object whose type does not take it (such a field
+/// would be ignored); None for an unknown type (reported later).
+fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
+    let allowed: &[&str] = match o.kind.get_ref().as_str() {
+        "plane" => &["point", "normal", "x_axis", "half_extents"],
+        "box" => &["half_extents", "center", "rotation_wxyz"],
+        "sphere" => &["radius", "center", "rotation_wxyz"],
+        "capsule" => &["a", "b", "radius", "center", "rotation_wxyz"],
+        "mesh" => &["vertices", "file", "center", "rotation_wxyz"],
+        _ => return None,
+    };
+    let given = [
+        ("point", o.point.is_some()),
+        ("normal", o.normal.is_some()),
+        ("x_axis", o.x_axis.is_some()),
+        ("half_extents", o.half_extents.is_some()),
+        ("center", o.center.is_some()),
+        ("rotation_wxyz", o.rotation_wxyz.is_some()),
+        ("radius", o.radius.is_some()),
+        ("a", o.a.is_some()),
+        ("b", o.b.is_some()),
+        ("vertices", o.vertices.is_some()),
+        ("file", o.file.is_some()),
+    ];
+    given
+        .into_iter()
+        .find(|(name, set)| *set && !allowed.contains(name))
+        .map(|(name, _)| name)
 }
 
 /// Where robot files are looked up.
@@ -417,7 +470,23 @@ pub fn parse_scenario(
                 ),
             );
         }
-        let model = load_robot(&urdf_path, srdf.as_deref(), root).and_then(|m| {
+        let meshes = match r.collision_meshes.as_ref().map(|m| (m, m.get_ref().as_str())) {
+            None | Some((_, "require")) => CollisionMeshes::Require,
+            Some((_, "skip")) => CollisionMeshes::Skip,
+            Some((m, other)) => {
+                return ctx.err(
+                    m.span().start,
+                    format!("{f}.collision_meshes"),
+                    format!("unknown value '{other}' (require or skip)"),
+                )
+            }
+        };
+        let load_opts = LoadOptions {
+            root,
+            collision_meshes: meshes,
+            ..LoadOptions::default()
+        };
+        let model = load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {
             if gravity != m.gravity() {
                 m.with_gravity(gravity)
             } else {
@@ -473,13 +542,26 @@ pub fn parse_scenario(
             let off = model.base_repr();
             for (name, val) in js.get_ref() {
                 match model.joint_index(name) {
-                    Ok(j) if val.is_finite() => initial[off + j] = *val,
-                    Ok(_) => {
+                    Ok(j) if !val.is_finite() => {
                         return ctx.err(
                             js.span().start,
                             format!("{f}.initial_joints.{name}"),
                             "must be finite",
                         )
+                    }
+                    Ok(j) => {
+                        let info = &model.joints()[j];
+                        if *val < info.lower || *val > info.upper {
+                            return ctx.err(
+                                js.span().start,
+                                format!("{f}.initial_joints.{name}"),
+                                format!(
+                                    "{val} is outside the joint limits [{}, {}]",
+                                    info.lower, info.upper
+                                ),
+                            );
+                        }
+                        initial[off + j] = *val
                     }
                     Err(_) => {
                         return ctx.err(
@@ -492,14 +574,33 @@ pub fn parse_scenario(
             }
         }
         if let Some(eps) = r.self_collision {
-            if !eps.is_finite() {
+            if !(eps.is_finite() && eps >= 0.0) {
                 return ctx.err(
                     r.name.span().start,
                     format!("{f}.self_collision"),
-                    "threshold must be finite",
+                    "threshold must be finite and >= 0",
                 );
             }
         }
+        if let Some(a) = r.self_collision_activation {
+            if a.is_nan() || a < 0.0 {
+                return ctx.err(
+                    r.name.span().start,
+                    format!("{f}.self_collision_activation"),
+                    "activation distance must be >= 0",
+                );
+            }
+        }
+        // Under collision_meshes = "skip" the collision model is built here, so that
+        // the skipped links are known (CollisionModel::skipped) before the solve.
+        let collision = if meshes == CollisionMeshes::Skip {
+            match CollisionModel::build(&model, CollisionOptions::default()) {
+                Ok(cm) => Some(Arc::new(cm)),
+                Err(e) => return ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
+            }
+        } else {
+            None
+        };
         spec.robots.push(RobotSpec {
             name: r.name.get_ref().clone(),
             source: spec_str.clone(),
@@ -509,7 +610,7 @@ pub fn parse_scenario(
             torque_limits: r.torque_limits,
             self_collision: r.self_collision,
             self_collision_activation: r.self_collision_activation,
-            collision: None,
+            collision,
         });
     }
     let robot_index =
@@ -587,6 +688,13 @@ pub fn parse_scenario(
                 ),
             }
         };
+        if let Some(field) = inapplicable_object_field(o) {
+            return ctx.err(
+                at,
+                format!("{f}.{field}"),
+                format!("does not apply to a {}", o.kind.get_ref()),
+            );
+        }
         let shape = match o.kind.get_ref().as_str() {
             "plane" => {
                 let he = match &o.half_extents {
@@ -709,8 +817,12 @@ pub fn parse_scenario(
             }
         }
         if let Some(m) = o.collision {
-            if !m.is_finite() {
-                return ctx.err(at, format!("{f}.collision"), "threshold must be finite");
+            if !(m.is_finite() && m >= 0.0) {
+                return ctx.err(
+                    at,
+                    format!("{f}.collision"),
+                    format!("margin must be finite and >= 0, got {m}"),
+                );
             }
         }
         if spec.environment.iter().any(|x| &x.name == o.name.get_ref()) {
@@ -802,8 +914,12 @@ pub fn parse_scenario(
                         if p.len() == 3 { p[2] } else { 0.0 },
                     ));
                 }
-                if out.is_empty() {
-                    return ctx.err(at, format!("{f}.corners"), "at least one corner");
+                if !spans_area(&out) {
+                    return ctx.err(
+                        at,
+                        format!("{f}.corners"),
+                        "degenerate support polygon: give at least 3 corners that are not on one line",
+                    );
                 }
                 Some(out)
             }
@@ -835,6 +951,15 @@ pub fn parse_scenario(
         if let ConeModel::Pyramid(k) = cone {
             if k < 3 {
                 return ctx.err(at, format!("{f}.faces"), "a pyramid needs at least 3 faces");
+            }
+            if k > MAX_PYRAMID_FACES {
+                return ctx.err(
+                    at,
+                    format!("{f}.faces"),
+                    format!(
+                        "{k} faces is too large (at most {MAX_PYRAMID_FACES}; cone = \"exact\" is the limit of many faces)"
+                    ),
+                );
             }
         }
         let fr = if friction > 0.0 {
@@ -1021,6 +1146,19 @@ pub fn parse_scenario(
             None => Matrix3::identity(),
         };
         let frame = (frame_rot, v(t.offset));
+        for (name, vals) in [
+            ("offset", Some(t.offset)),
+            ("target", t.target),
+            ("lower", t.lower),
+            ("upper", t.upper),
+        ] {
+            if vals.is_some_and(|a| !a.iter().all(|x| x.is_finite()))
+                && !(matches!(name, "lower" | "upper")
+                    && vals.is_some_and(|a| a.iter().all(|x| !x.is_nan())))
+            {
+                return ctx.err(at, format!("{f}.{name}"), "must be finite");
+            }
+        }
         let task = match t.kind.get_ref().as_str() {
             "position" | "orientation" | "frame" => {
                 let l = link(true)?;

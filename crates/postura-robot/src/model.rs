@@ -330,6 +330,13 @@ impl Model {
         Ok(m)
     }
 
+    /// This model with an SRDF applied (see [`LoadOptions::srdf_xml`]).
+    pub fn with_srdf(mut self, srdf_xml: &str) -> Result<Model, RobotError> {
+        let s = Srdf::parse(srdf_xml)?;
+        self.apply_srdf(&s)?;
+        Ok(self)
+    }
+
     /// Applies an SRDF: disabled collision pairs and named postures. An SRDF is often
     /// shared by a family of models (full / reduced), so pairs and joints naming what this
     /// model lacks are skipped with a warning ([`Model::warnings`]); an SRDF naming no link

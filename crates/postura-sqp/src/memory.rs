@@ -7,8 +7,9 @@
 //! fit is refused before anything is allocated, with the sizes and the memory needed,
 //! instead of exhausting the machine's memory.
 
-/// The default memory budget of one solve: 4 GiB.
-pub const DEFAULT_MEMORY_BUDGET: u64 = 4 << 30;
+/// The default memory budget of one solve: 1 GiB (far above every shipped example and
+/// benchmark; a larger problem is refused with the memory it would need).
+pub const DEFAULT_MEMORY_BUDGET: u64 = 1 << 30;
 
 /// Dense `n × n` matrices the solver and its QP hold at once (Hessian, its
 /// Bunch–Kaufman work, factor and block matrices, inverse factor, QP factors).

@@ -1,16 +1,19 @@
 //! The `postura` command-line program.
-use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    restore_sigpipe();
     // AMPL/Pyomo/JuMP call a solver as `SOLVER STUB -AMPL [key=value ...]`, `SOLVER -v`
     // or `SOLVER -=`, with no subcommand: serve those the AMPL way.
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let ampl_meta = argv.len() == 1 && matches!(argv[0].as_str(), "-v" | "-=");
-    if ampl_meta || postura::cli::nl::is_ampl_invocation(&argv) {
+    let subcommand = argv
+        .first()
+        .is_some_and(|a| postura::cli::subcommand_names().contains(a));
+    if !subcommand && (ampl_meta || postura::cli::nl::is_ampl_invocation(&argv)) {
         return postura::cli::nl::run_ampl(&argv);
     }
-    let cli = postura::cli::Cli::parse();
+    let cli = postura::cli::parse_args();
     match postura::cli::run(cli) {
         Ok(code) => code,
         Err(err) => {
@@ -32,4 +35,14 @@ fn error_chain(err: &anyhow::Error) -> String {
         }
     }
     out
+}
+
+/// Output piped into a program that stops reading (`postura robot info | head`) ends
+/// the process quietly, as Unix tools do, instead of a panic on the broken pipe.
+fn restore_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal disposition to the default at start-up, before any thread.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
 }

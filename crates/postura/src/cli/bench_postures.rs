@@ -55,11 +55,11 @@ pub struct BenchPosturesArgs {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Friction coefficient of the soles.
-    #[arg(long, default_value_t = 0.7)]
+    #[arg(long, default_value_t = 0.7, value_parser = super::parse_nonnegative)]
     pub friction: f64,
     /// Self-collision activation distance (m): only pairs closer than this in the
     /// generating configuration are constrained; `inf` for every pair.
-    #[arg(long, default_value_t = DEFAULT_ACTIVATION)]
+    #[arg(long, default_value_t = DEFAULT_ACTIVATION, value_parser = super::parse_nonnegative)]
     pub self_collision_activation: f64,
     /// Cost: posture (distance to the reference posture + force regularization) or none.
     #[arg(long, default_value = "posture", value_parser = parse_cost)]

@@ -112,13 +112,19 @@ pub enum InstanceFileError {
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct FileJson {
+    /// Descriptive key of the shared files, not used.
+    #[serde(default)]
+    #[allow(dead_code)]
+    problem: Option<serde_json::Value>,
     n: usize,
     m: usize,
     instances: Vec<InstanceJson>,
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct InstanceJson {
     #[serde(rename = "H")]
     h: Vec<Vec<f64>>,

@@ -7,7 +7,8 @@ pub mod nl;
 pub mod robot;
 pub mod solve;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use std::path::Path;
 use std::process::ExitCode;
 
 /// Multi-contact posture generation on manifolds.
@@ -53,5 +54,65 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Robot(cmd) => robot::run(cmd),
         Command::Nl(args) => nl::run(&args),
         Command::Solve(args) => solve::run(&args),
+    }
+}
+
+/// Parses the command line. Negative numbers are taken as option values (and then
+/// refused by the option's parser with an "invalid value" message) rather than as
+/// unknown flags.
+pub fn parse_args() -> Cli {
+    fn allow_negatives(cmd: clap::Command) -> clap::Command {
+        let names: Vec<String> = cmd
+            .get_subcommands()
+            .map(|s| s.get_name().to_string())
+            .collect();
+        let mut cmd = cmd.allow_negative_numbers(true);
+        for n in names {
+            cmd = cmd.mut_subcommand(n, allow_negatives);
+        }
+        cmd
+    }
+    let matches = allow_negatives(Cli::command()).get_matches();
+    Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+}
+
+/// The names of the top-level subcommands (AMPL mode applies only without one).
+pub fn subcommand_names() -> Vec<String> {
+    Cli::command()
+        .get_subcommands()
+        .map(|s| s.get_name().to_string())
+        .chain(["help".to_string()])
+        .collect()
+}
+
+/// A finite number ≥ 0 (clap value parser).
+pub fn parse_nonnegative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v >= 0.0 && !v.is_nan() => Ok(v),
+        _ => Err("expected a number >= 0".into()),
+    }
+}
+
+/// Writes `text` to `path` through a temporary file in the same folder and a rename, so
+/// a failed write leaves no half-written file.
+pub fn write_atomic(path: &Path, text: &str) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path.file_name().map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let r = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, path));
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r
+}
+
+/// True when two paths name the same existing file.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
     }
 }

@@ -61,8 +61,12 @@ fn root(fixed: bool) -> RootKind {
 }
 
 fn load(spec: &str, srdf: Option<&PathBuf>, fixed: bool) -> anyhow::Result<Model> {
-    load_robot(spec, srdf.map(|p| p.as_path()), root(fixed))
-        .with_context(|| format!("loading robot `{spec}`"))
+    let m = load_robot(spec, srdf.map(|p| p.as_path()), root(fixed))
+        .with_context(|| format!("loading robot `{spec}`"))?;
+    for w in m.warnings() {
+        eprintln!("warning: {w}");
+    }
+    Ok(m)
 }
 
 fn fmt_limit(v: f64) -> String {
@@ -89,12 +93,13 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
             let text = humanoid::urdf();
             match output {
                 Some(p) => {
-                    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))?
+                    super::write_atomic(&p, &text)
+                        .with_context(|| format!("writing {}", p.display()))?
                 }
                 None => print!("{text}"),
             }
             if let Some(p) = srdf {
-                std::fs::write(&p, humanoid::srdf())
+                super::write_atomic(&p, &humanoid::srdf())
                     .with_context(|| format!("writing {}", p.display()))?;
             }
             Ok(ExitCode::SUCCESS)
@@ -201,6 +206,9 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
                 None => Vec::new(),
             };
             let report = evaluate_statics(&m, &p, &w)?;
+            for warning in &report.warnings {
+                eprintln!("warning: {warning}");
+            }
             println!("{}", serde_json::to_string_pretty(&report)?);
             Ok(ExitCode::SUCCESS)
         }

@@ -50,6 +50,24 @@ fn bad_input(msg: impl std::fmt::Display) -> anyhow::Result<ExitCode> {
 
 /// Runs `postura solve`.
 pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
+    if let (Some(out), Some(scn)) = (&args.out, &args.scenario) {
+        if super::same_file(out, scn) {
+            return bad_input(format!(
+                "--out {} is the input scenario: refusing to overwrite it",
+                out.display()
+            ));
+        }
+    }
+    if let Some(out) = &args.out {
+        if out.is_dir() {
+            return bad_input(format!("--out {} is a directory, not a file", out.display()));
+        }
+    }
+    if let Some(scn) = &args.scenario {
+        if scn.is_dir() {
+            return bad_input(format!("{} is a directory, not a scenario file", scn.display()));
+        }
+    }
     let opts = ScenarioOptions::resolve(args.robots.clone());
     let parsed = match &args.scenario {
         Some(p) => load_scenario(p, &opts),
@@ -59,6 +77,12 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         Ok(s) => s,
         Err(e) => return bad_input(e),
     };
+    for r in &spec.robots {
+        let skipped = r.collision.iter().flat_map(|c| c.skipped());
+        for w in r.model.warnings().iter().chain(skipped) {
+            eprintln!("warning: robot '{}': {w}", r.name);
+        }
+    }
     // Command-line overrides apply to the primary settings and to every fallback.
     if let Some(h) = &args.hessian {
         match HessianUpdate::parse(h) {
@@ -129,7 +153,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     }
     let json = sol.to_json();
     if let Some(out) = &args.out {
-        std::fs::write(out, serde_json::to_string_pretty(&json)? + "\n")
+        super::write_atomic(out, &(serde_json::to_string_pretty(&json)? + "\n"))
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.display()))?;
     }
     if args.json {

@@ -1,0 +1,65 @@
+//! Determinism: every example scenario solved twice gives byte-identical result files,
+//! ignoring the lines that carry times.
+use std::path::Path;
+use std::process::Command;
+
+fn without_times(text: &str) -> String {
+    text.lines()
+        .filter(|l| !l.contains("time_s\""))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn every_example_solves_the_same_twice() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let shared = postura_robot::shared_dir();
+    let tmp = std::env::temp_dir().join(format!("postura-determinism-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut examples: Vec<_> = std::fs::read_dir(root.join("examples"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    examples.sort();
+    assert!(!examples.is_empty());
+    let mut solved = 0;
+    for ex in &examples {
+        let text = std::fs::read_to_string(ex).unwrap();
+        let needs_shared = text.contains(".urdf");
+        if needs_shared
+            && postura_robot::shared_data_for_tests("robots").is_none()
+        {
+            continue;
+        }
+        let mut results = Vec::new();
+        for k in 0..2 {
+            let out = tmp.join(format!("{}-{k}.json", ex.file_stem().unwrap().to_string_lossy()));
+            let o = Command::new(env!("CARGO_BIN_EXE_postura"))
+                .arg("solve")
+                .arg(ex)
+                .arg("--robots")
+                .arg(shared.join("robots"))
+                .arg("--out")
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(
+                matches!(o.status.code(), Some(0 | 1)),
+                "{}: {}",
+                ex.display(),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            results.push(std::fs::read_to_string(&out).unwrap());
+        }
+        assert_eq!(
+            without_times(&results[0]),
+            without_times(&results[1]),
+            "{} differs between two solves",
+            ex.display()
+        );
+        solved += 1;
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    assert!(solved > 0);
+}

@@ -18,6 +18,9 @@
 
 use crate::linalg::{axpy, axpy4, axpy_cols4, dot, dot4, norm2, rotate, two_cols};
 
+mod refine;
+pub(crate) use refine::Residuals;
+
 /// One constraint of the working set: `sign · nᵀ z ≥ b` (with `b = sign · bound`).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Act {
@@ -34,6 +37,7 @@ pub(crate) struct Act {
 /// The general rows as the core sees them: a dense part over the first `nd` variables,
 /// optionally through an index map, plus optionally one extra unit-like entry per row
 /// (used by the elastic problem, whose rows are `(aᵢ, ±e_{n+k})`).
+#[derive(Clone, Copy)]
 pub(crate) struct Rows<'a> {
     pub m: usize,
     pub nd: usize,
@@ -185,6 +189,7 @@ impl Rows<'_> {
 }
 
 /// Problem data seen by the core.
+#[derive(Clone, Copy)]
 pub(crate) struct Data<'a> {
     pub n: usize,
     pub rows: Rows<'a>,
@@ -235,6 +240,11 @@ pub(crate) struct Engine {
     pub iterations: usize,
     /// The constraint that could not be added when the last run proved infeasibility.
     violated: Option<Act>,
+    /// Buffers of the verification and refinement ([`Engine::residuals`],
+    /// [`Engine::refine`]).
+    ref_g: Vec<f64>,
+    ref_b: Vec<f64>,
+    ref_y: Vec<f64>,
 }
 
 impl Engine {
@@ -633,6 +643,27 @@ impl Engine {
         for a in initial {
             self.try_add_factor(data, *a, tol);
         }
+        self.iterate(data, tol)
+    }
+
+    /// Continues from the current working set and factorization after a change of the
+    /// linear term only (`data.g`): J and R stay valid, c = Jᵀ g is recomputed, the
+    /// multipliers that turn negative are dropped and the dual iterations go on. Used by the
+    /// proximal-point outer iterations, whose subproblems differ only in g.
+    #[inline(always)]
+    pub fn resume(&mut self, data: &Data, tol: &Tol) -> Outcome {
+        let n = self.n;
+        self.iterations = 0;
+        self.violated = None;
+        for k in 0..n {
+            self.c[k] = dot(self.col(k), data.g);
+        }
+        self.iterate(data, tol)
+    }
+
+    /// The dual iterations from the factored working set (with c = Jᵀ g up to date).
+    #[inline(always)]
+    fn iterate(&mut self, data: &Data, tol: &Tol) -> Outcome {
         self.compute_multipliers();
         // Restore dual feasibility of a warm start: drop the most negative inequality
         // multiplier and move to the minimum on the smaller manifold, until none is left

@@ -71,8 +71,39 @@
 mod engine;
 mod linalg;
 
-use engine::{Act, Data, Engine, Outcome, Rows, SparseRows, Tol};
+mod proximal;
+
+use engine::{Act, Data, Engine, Outcome, Residuals, Rows, SparseRows, Tol};
 use nalgebra::DMatrixView;
+use proximal::{ProxLimits, ProxOutcome, ProxWork};
+
+/// The main problem as the engine sees it (a macro so that it borrows only the fields of
+/// the solver it reads, leaving the engine free to borrow mutably).
+macro_rules! main_data {
+    ($s:ident, $p:ident) => {
+        Data {
+            n: $p.n(),
+            rows: Rows {
+                m: $p.m(),
+                nd: $p.n(),
+                at: &$s.at,
+                src: None,
+                extra: None,
+                sparse: $s.sparse.then(|| SparseRows {
+                    ptr: &$s.sp_ptr,
+                    col: &$s.sp_col,
+                    val: &$s.sp_val,
+                }),
+                rnorm_inv: &$s.rnorm_inv,
+                l: $p.l,
+                u: $p.u,
+            },
+            zl: $p.zl,
+            zu: $p.zu,
+            g: $p.g,
+        }
+    };
+}
 
 /// The Hessian of the QP objective.
 #[derive(Clone, Copy, Debug)]
@@ -173,6 +204,20 @@ pub struct QpSettings {
     pub elastic_tolerance: f64,
     /// Relative tolerance of the symmetry check of [`Hessian::Matrix`]. Default `1e-10`.
     pub symmetry_tolerance: f64,
+    /// Largest scaled primal residual ([`QpSolution::primal_residual`]) of a solution
+    /// returned as [`QpStatus::Optimal`]. Default `1e-8`.
+    pub verify_primal_tolerance: f64,
+    /// Largest scaled dual residual ([`QpSolution::dual_residual`]) of a solution returned
+    /// as [`QpStatus::Optimal`]. Default `1e-8`.
+    pub verify_dual_tolerance: f64,
+    /// ε of the proximal-point iterations used when [`Hessian::Matrix`] is only positive
+    /// semidefinite, relative to the largest diagonal entry of H (or to 1 if that is
+    /// smaller): the subproblems have the Hessian `H + εI`. It is also the convexity
+    /// tolerance: a Hessian for which `H + εI` has no Cholesky factorization is refused
+    /// ([`QpError::NotConvex`]). Default `1e-6`.
+    pub proximal_regularization: f64,
+    /// Limit of proximal-point outer iterations; `0` (default) means automatic: `1000`.
+    pub max_proximal_iterations: usize,
 }
 
 impl Default for QpSettings {
@@ -187,6 +232,10 @@ impl Default for QpSettings {
             elastic_regularization: 1e-6,
             elastic_tolerance: 1e-6,
             symmetry_tolerance: 1e-10,
+            verify_primal_tolerance: 1e-8,
+            verify_dual_tolerance: 1e-8,
+            proximal_regularization: 1e-6,
+            max_proximal_iterations: 0,
         }
     }
 }
@@ -194,14 +243,22 @@ impl Default for QpSettings {
 /// How a solve ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum QpStatus {
-    /// KKT point found (within the tolerances).
+    /// KKT point found and verified: [`QpSolution::primal_residual`] and
+    /// [`QpSolution::dual_residual`] are within [`QpSettings::verify_primal_tolerance`] and
+    /// [`QpSettings::verify_dual_tolerance`].
     Optimal,
     /// No z satisfies the constraints; see [`QpSolution::infeasibility`].
     Infeasible,
+    /// The objective is unbounded below on the constraints (positive semidefinite H only):
+    /// [`QpSolution::unbounded_direction`] is a direction of zero curvature and decreasing
+    /// cost along which every constraint stays satisfied.
+    Unbounded,
     /// The iteration limit was reached; z is the last (dual feasible, primal infeasible) iterate.
     MaxIterations,
-    /// Non-finite numbers appeared, or the infeasibility certificate was not confirmed by the
-    /// elastic phase (the QP is infeasible by less than the elastic tolerance).
+    /// Non-finite numbers appeared, the infeasibility certificate was not confirmed by the
+    /// elastic phase (the QP is infeasible by less than the elastic tolerance), or the
+    /// solution found failed the verification even after refinement and a fresh
+    /// factorization; z is then the best point found (smallest residuals).
     NumericalFailure,
 }
 
@@ -268,6 +325,17 @@ pub struct QpSolution {
     pub iterations: usize,
     /// Some when status == Infeasible.
     pub infeasibility: Option<Infeasibility>,
+    /// Largest violation of a constraint at `z`, or distance of an active constraint from
+    /// its bound, each divided by the Euclidean norm of its row of A (bounds: unscaled).
+    /// NaN when infeasible.
+    pub primal_residual: f64,
+    /// `‖H z + g + Aᵀλ + μ‖∞ / (1 + max(‖H z‖∞, ‖g‖∞, ‖Aᵀλ + μ‖∞))`, or a multiplier of
+    /// the wrong sign on the same scale if larger. NaN when infeasible.
+    pub dual_residual: f64,
+    /// Proximal-point outer iterations (0 when H is positive definite).
+    pub proximal_iterations: usize,
+    /// When unbounded, the direction of unbounded descent (‖·‖∞ = 1); empty otherwise.
+    pub unbounded_direction: Vec<f64>,
 }
 
 impl Default for QpSolution {
@@ -281,6 +349,10 @@ impl Default for QpSolution {
             active_set: ActiveSet::default(),
             iterations: 0,
             infeasibility: None,
+            primal_residual: f64::NAN,
+            dual_residual: f64::NAN,
+            proximal_iterations: 0,
+            unbounded_direction: Vec::new(),
         }
     }
 }
@@ -332,6 +404,17 @@ pub enum QpError {
         /// Index of the failing pivot.
         index: usize,
         /// Its value (a squared pivot of Cholesky, or a diagonal entry of the QR factor).
+        pivot: f64,
+    },
+    /// H given as a matrix is not positive semidefinite: `H + εI` (ε of
+    /// [`QpSettings::proximal_regularization`]) has no Cholesky factorization.
+    #[error("hessian is not positive semidefinite: H + {eps:e} I has Cholesky pivot {index} = {pivot:e}")]
+    NotConvex {
+        /// The ε added to the diagonal.
+        eps: f64,
+        /// Index of the failing pivot.
+        index: usize,
+        /// Its value (a squared pivot).
         pivot: f64,
     },
     /// H given as a matrix is not symmetric.
@@ -613,6 +696,92 @@ pub struct QpSolver {
     cs_ptr: Vec<u32>,
     initial: Vec<Act>,
     tmp: Vec<f64>,
+    /// ε of the proximal-point iterations of the current solve (0: H positive definite),
+    /// and the one the cached factorization was computed with.
+    prox_eps: f64,
+    hessian_seen_eps: f64,
+    prox: ProxWork,
+    /// H z for the verification.
+    hz: Vec<f64>,
+    /// The working set of a refactorization from scratch.
+    restart: Vec<Act>,
+    /// The iterate with the smallest residuals while the verification fails.
+    best: Best,
+}
+
+/// How a run of the main phase ended.
+#[derive(Clone, Copy, Debug)]
+struct Finish {
+    status: QpStatus,
+    residuals: Residuals,
+    iterations: usize,
+    outer: usize,
+}
+
+/// A copy of the engine's iterate (point, working set, multipliers) and its residuals.
+#[derive(Default, Debug)]
+struct Best {
+    set: bool,
+    z: Vec<f64>,
+    act: Vec<Act>,
+    mult: Vec<f64>,
+    residuals: Residuals,
+}
+
+impl Best {
+    /// Keeps the engine's iterate if it is the first or has smaller residuals (the larger
+    /// of the two residuals compared).
+    fn keep(&mut self, e: &Engine, r: &Residuals) {
+        let worse = |r: &Residuals| r.primal.max(r.dual);
+        if self.set && !(worse(r) < worse(&self.residuals)) {
+            return;
+        }
+        self.set = true;
+        self.z.clone_from(&e.z);
+        self.act.clone_from(&e.act);
+        self.mult.clone_from(&e.mult);
+        self.residuals = *r;
+    }
+
+    /// Puts the kept iterate back into the engine (its point, working set, multipliers).
+    fn restore(&self, e: &mut Engine) {
+        if self.set {
+            e.z.clone_from(&self.z);
+            e.act.clone_from(&self.act);
+            e.mult.clone_from(&self.mult);
+        }
+    }
+}
+
+/// Iterative-refinement steps per factorization when the verification fails.
+const REFINEMENT_STEPS: usize = 2;
+
+/// The status of an engine outcome.
+fn status_of(o: Outcome) -> QpStatus {
+    match o {
+        Outcome::Optimal => QpStatus::Optimal,
+        Outcome::Infeasible => QpStatus::Infeasible,
+        Outcome::MaxIterations => QpStatus::MaxIterations,
+        Outcome::NumericalFailure => QpStatus::NumericalFailure,
+    }
+}
+
+/// `out ← H z` from the data of `hessian` (a factor: through U, `H = Uᵀ U`).
+#[inline(always)]
+fn hessian_times(hessian: Hessian<'_>, ufac: &[f64], z: &[f64], out: &mut Vec<f64>, t: &mut Vec<f64>) {
+    match hessian {
+        Hessian::Matrix(h) | Hessian::InverseFactor { h, .. } => proximal::hess_times(h, z, out),
+        Hessian::Factor(_) => {
+            let n = z.len();
+            t.clear();
+            t.resize(n, 0.0);
+            for j in 0..n {
+                linalg::axpy(z[j], &ufac[j * n..j * n + j + 1], &mut t[..j + 1]);
+            }
+            out.clear();
+            out.extend((0..n).map(|j| linalg::dot(&ufac[j * n..j * n + j + 1], &t[..j + 1])));
+        }
+    }
 }
 
 /// Rounds of the lazy elastic phase before every row is given a slack.
@@ -655,6 +824,12 @@ impl QpSolver {
             cs_ptr: Vec::new(),
             initial: Vec::new(),
             tmp: Vec::new(),
+            prox_eps: 0.0,
+            hessian_seen_eps: 0.0,
+            prox: ProxWork::default(),
+            hz: Vec::new(),
+            restart: Vec::new(),
+            best: Best::default(),
         }
     }
 
@@ -755,20 +930,94 @@ impl QpSolver {
         let (n, m) = (problem.n(), problem.m());
         self.store_rows(problem)?;
         self.engine.prepare(n, m);
+        self.load_factor(problem)?;
+        self.initial_working_set(problem, warm_start);
+        let mut proximal = self.prox_eps > 0.0;
+        let mut finish = if proximal {
+            self.run_proximal(problem)
+        } else {
+            self.run_direct(problem)
+        };
+        if !proximal && finish.status == QpStatus::NumericalFailure && self.best.set {
+            if let Hessian::Matrix(h) = problem.hessian {
+                // An ill-conditioned H whose direct solution fails the verification: the
+                // proximal-point iterations on the better conditioned H + εI.
+                self.hessian_seen_form = None;
+                let eps = self.proximal_eps(h);
+                if self.factorize_shifted(h, eps).is_ok() {
+                    invert_upper_into(&self.ufac, n, &mut self.engine.j);
+                    self.prox_eps = eps;
+                    let iterations = finish.iterations;
+                    let retry = self.run_proximal(problem);
+                    proximal = true;
+                    if retry.status == QpStatus::Optimal {
+                        finish = Finish {
+                            iterations: iterations + retry.iterations,
+                            ..retry
+                        };
+                    } else {
+                        self.best.restore(&mut self.engine);
+                        finish.iterations += retry.iterations;
+                    }
+                }
+            }
+        }
+        self.assemble(problem, &finish, proximal)
+    }
+
+    /// Puts a factor of H⁻¹ (of (H + εI)⁻¹ for a semidefinite H) into the engine, from
+    /// the cache when the Hessian is the last one factorized; sets `prox_eps`.
+    #[inline(always)]
+    fn load_factor(&mut self, problem: &QpProblem<'_>) -> Result<(), QpError> {
+        let n = problem.n();
+        self.prox_eps = 0.0;
         if let Hessian::InverseFactor { j, .. } = problem.hessian {
             for c in 0..n {
                 self.engine.j[c * n..(c + 1) * n].copy_from_slice(j.column(c).as_slice());
             }
         } else if self.same_hessian_as_cached(problem) {
             self.engine.j.copy_from_slice(&self.j_initial);
+            self.prox_eps = self.hessian_seen_eps;
         } else {
             self.hessian_seen_form = None;
-            self.factorize(problem)?;
+            match (self.factorize(problem), problem.hessian) {
+                (Ok(()), _) => {}
+                (Err(QpError::NotPositiveDefinite { .. }), Hessian::Matrix(h)) => {
+                    let eps = self.proximal_eps(h);
+                    self.factorize_shifted(h, eps)?;
+                    self.prox_eps = eps;
+                }
+                (Err(e), _) => return Err(e),
+            }
             invert_upper_into(&self.ufac, n, &mut self.engine.j);
             self.cache_hessian(problem);
         }
+        Ok(())
+    }
 
-        // Initial working set: equalities (bounds, then rows), then the warm start.
+    /// ε of the proximal-point iterations for H ([`QpSettings::proximal_regularization`]).
+    fn proximal_eps(&self, h: DMatrixView<'_, f64>) -> f64 {
+        let dmax = (0..h.nrows()).fold(0.0f64, |a, i| a.max(h[(i, i)].abs()));
+        self.settings.proximal_regularization * dmax.max(1.0)
+    }
+
+    /// `ufac ← U` with `H + εI = Uᵀ U`.
+    fn factorize_shifted(&mut self, h: DMatrixView<'_, f64>, eps: f64) -> Result<(), QpError> {
+        let n = h.nrows();
+        self.ufac.resize(n * n, 0.0);
+        self.scratch.resize(n * n, 0.0);
+        for j in 0..n {
+            self.scratch[j * n..(j + 1) * n].copy_from_slice(h.column(j).as_slice());
+            self.scratch[j * n + j] += eps;
+        }
+        linalg::cholesky_upper(&self.scratch, n, &mut self.ufac)
+            .map_err(|(index, pivot)| QpError::NotConvex { eps, index, pivot })
+    }
+
+    /// The initial working set: equalities (bounds, then rows), then the warm start.
+    #[inline(always)]
+    fn initial_working_set(&mut self, problem: &QpProblem<'_>, warm_start: Option<&ActiveSet>) {
+        let (n, m) = (problem.n(), problem.m());
         self.initial.clear();
         let (zl, zu, l, u) = (problem.zl, problem.zu, problem.l, problem.u);
         for j in 0..n {
@@ -799,37 +1048,158 @@ impl QpSolver {
                 push_warm(&mut self.initial, i as u32, *s, l[i], u[i]);
             }
         }
+    }
 
+    /// The dual iterations with the factor of H⁻¹, then the verification of an optimal
+    /// iterate: iterative refinement, then a fresh factorization of the final working set,
+    /// when it fails. On failure the engine holds the best iterate (`best`).
+    #[inline(always)]
+    fn run_direct(&mut self, problem: &QpProblem<'_>) -> Finish {
+        let (n, m) = (problem.n(), problem.m());
         let tol = self.tol(n, m);
-        let data = Data {
-            n,
-            rows: Rows {
-                m,
-                nd: n,
-                at: &self.at,
-                src: None,
-                extra: None,
-                sparse: self.sparse.then(|| SparseRows {
-                    ptr: &self.sp_ptr,
-                    col: &self.sp_col,
-                    val: &self.sp_val,
-                }),
-                rnorm_inv: &self.rnorm_inv,
-                l,
-                u,
-            },
-            zl,
-            zu,
-            g: problem.g,
-        };
+        let data = main_data!(self, problem);
+        self.best.set = false;
         let outcome = self.engine.run(&data, &self.initial, &tol);
+        let mut finish = Finish {
+            status: status_of(outcome),
+            residuals: Residuals {
+                primal: f64::NAN,
+                dual: f64::NAN,
+            },
+            iterations: self.engine.iterations,
+            outer: 0,
+        };
+        if outcome == Outcome::Infeasible {
+            return finish;
+        }
+        let (vp, vd) = (
+            self.settings.verify_primal_tolerance,
+            self.settings.verify_dual_tolerance,
+        );
+        let ok = |r: &Residuals| r.primal <= vp && r.dual <= vd;
+        let (h, ufac) = (problem.hessian, &self.ufac[..]);
+        hessian_times(h, ufac, &self.engine.z, &mut self.hz, &mut self.tmp);
+        finish.residuals = self.engine.residuals(&data, &self.hz);
+        if outcome != Outcome::Optimal || ok(&finish.residuals) {
+            return finish;
+        }
+        for attempt in 0..2 {
+            self.best.keep(&self.engine, &finish.residuals);
+            if attempt == 1 {
+                // A fresh factorization of the working set reached.
+                self.restart.clear();
+                let eqs = self.initial.iter().filter(|a| a.eq);
+                self.restart.extend(eqs);
+                let acts = self.engine.act.iter().filter(|a| !a.eq);
+                self.restart.extend(acts);
+                match problem.hessian {
+                    Hessian::InverseFactor { j, .. } => {
+                        for c in 0..n {
+                            let col = j.column(c);
+                            self.engine.j[c * n..(c + 1) * n].copy_from_slice(col.as_slice());
+                        }
+                    }
+                    _ => self.engine.j.copy_from_slice(&self.j_initial),
+                }
+                let outcome = self.engine.run(&data, &self.restart, &tol);
+                finish.iterations += self.engine.iterations;
+                if outcome != Outcome::Optimal {
+                    break;
+                }
+            }
+            for _ in 0..REFINEMENT_STEPS {
+                hessian_times(h, ufac, &self.engine.z, &mut self.hz, &mut self.tmp);
+                let r = self.engine.residuals(&data, &self.hz);
+                self.best.keep(&self.engine, &r);
+                if ok(&r) {
+                    finish.residuals = r;
+                    return finish;
+                }
+                self.engine.refine(&data, &self.hz);
+            }
+            hessian_times(h, ufac, &self.engine.z, &mut self.hz, &mut self.tmp);
+            let r = self.engine.residuals(&data, &self.hz);
+            self.best.keep(&self.engine, &r);
+            if ok(&r) {
+                finish.residuals = r;
+                return finish;
+            }
+        }
+        self.best.restore(&mut self.engine);
+        finish.residuals = self.best.residuals;
+        finish.status = QpStatus::NumericalFailure;
+        finish
+    }
 
-        // Assemble the solution.
+    /// The proximal-point outer iterations (H given as a matrix, positive semidefinite).
+    #[inline(always)]
+    fn run_proximal(&mut self, problem: &QpProblem<'_>) -> Finish {
+        let (n, m) = (problem.n(), problem.m());
+        let Hessian::Matrix(h) = problem.hessian else {
+            return Finish {
+                status: QpStatus::NumericalFailure,
+                residuals: Residuals::default(),
+                iterations: 0,
+                outer: 0,
+            };
+        };
+        let s = &self.settings;
+        let tol = Tol {
+            max_iterations: if s.max_iterations == 0 {
+                100 * (n + m) + 1000
+            } else {
+                s.max_iterations
+            },
+            ..self.tol(n, m)
+        };
+        let lim = ProxLimits {
+            eps: self.prox_eps,
+            max_outer: if s.max_proximal_iterations == 0 {
+                1000
+            } else {
+                s.max_proximal_iterations
+            },
+            primal: s.verify_primal_tolerance,
+            dual: s.verify_dual_tolerance,
+        };
+        let data = main_data!(self, problem);
+        let initial = &self.initial;
+        let out = proximal::run(&mut self.engine, &data, h, initial, &tol, &lim, &mut self.prox);
+        Finish {
+            status: match out {
+                ProxOutcome::Optimal => QpStatus::Optimal,
+                ProxOutcome::Infeasible => QpStatus::Infeasible,
+                ProxOutcome::Unbounded => QpStatus::Unbounded,
+                ProxOutcome::MaxIterations => QpStatus::MaxIterations,
+                ProxOutcome::NumericalFailure => QpStatus::NumericalFailure,
+            },
+            residuals: self.prox.residuals,
+            iterations: self.prox.inner,
+            outer: self.prox.outer,
+        }
+    }
+
+    /// Fills the solution from the engine's final iterate.
+    #[inline(always)]
+    fn assemble(
+        &mut self,
+        problem: &QpProblem<'_>,
+        finish: &Finish,
+        proximal: bool,
+    ) -> Result<(), QpError> {
+        let (n, m) = (problem.n(), problem.m());
         if let Some(inf) = self.solution.infeasibility.take() {
             self.spare_infeasibility = Some(inf);
         }
         let sol = &mut self.solution;
-        sol.iterations = self.engine.iterations;
+        sol.iterations = finish.iterations;
+        sol.proximal_iterations = finish.outer;
+        sol.primal_residual = finish.residuals.primal;
+        sol.dual_residual = finish.residuals.dual;
+        sol.unbounded_direction.clear();
+        if finish.status == QpStatus::Unbounded {
+            sol.unbounded_direction.extend_from_slice(&self.prox.ray);
+        }
         sol.z.clear();
         sol.z.extend_from_slice(&self.engine.z);
         sol.row_multipliers.clear();
@@ -858,21 +1228,19 @@ impl QpSolver {
                 sol.bound_multipliers[idx - m] = mult;
             }
         }
-        sol.status = match outcome {
-            Outcome::Optimal => QpStatus::Optimal,
-            Outcome::Infeasible => QpStatus::Infeasible,
-            Outcome::MaxIterations => QpStatus::MaxIterations,
-            Outcome::NumericalFailure => QpStatus::NumericalFailure,
-        };
-        if outcome == Outcome::Infeasible {
+        sol.status = finish.status;
+        if finish.status == QpStatus::Infeasible {
             sol.row_multipliers.iter_mut().for_each(|v| *v = 0.0);
             sol.bound_multipliers.iter_mut().for_each(|v| *v = 0.0);
+            sol.primal_residual = f64::NAN;
+            sol.dual_residual = f64::NAN;
             if self.settings.diagnose_infeasibility {
                 self.diagnose(problem)?;
             }
         }
         let obj = match problem.hessian {
             Hessian::InverseFactor { h, .. } => objective_from_h(h, problem.g, &self.solution.z),
+            Hessian::Matrix(h) if proximal => objective_from_h(h, problem.g, &self.solution.z),
             _ => objective(&self.ufac, problem.g, &self.solution.z, &mut self.tmp),
         };
         self.solution.objective = obj;
@@ -1152,6 +1520,7 @@ impl QpSolver {
         self.j_initial.clear();
         self.j_initial.extend_from_slice(&self.engine.j);
         self.hessian_seen_form = Some(form);
+        self.hessian_seen_eps = self.prox_eps;
     }
 
     /// `ufac ← U` with `H = Uᵀ U`.

@@ -4,7 +4,7 @@
 //! with a hand on a wall). Exit codes: 0 converged, 1 the solver failed (status and
 //! message printed, the result file still written), 2 bad input (scenario errors name
 //! the file, line and field).
-use crate::posture::{
+use postura_posture::{
     load_scenario, parse_scenario, PostureSpec, ScenarioOptions, DEFAULT_SCENARIO,
 };
 use postura_sqp::{HessianMode, HessianUpdate};
@@ -16,7 +16,7 @@ use std::process::ExitCode;
 pub struct SolveArgs {
     /// Scenario file (TOML); the built-in default scenario when absent.
     pub scenario: Option<PathBuf>,
-    /// Write the result JSON here (contract of DESIGN.md, "Posture result").
+    /// Write the result JSON here (docs/formats.md, "Posture result").
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Root folder for relative robot paths (default: $POSTURA_ROBOTS, else <shared>/robots).
@@ -63,7 +63,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     if let Some(h) = &args.hessian {
         match HessianUpdate::parse(h) {
             Some(u) => {
-                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                for s in spec.settings.attempts_mut() {
                     s.hessian_update = u;
                     s.restoration_hessian_update = u;
                 }
@@ -78,7 +78,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     if let Some(h) = &args.hessian_mode {
         match HessianMode::parse(h) {
             Some(m) => {
-                for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+                for s in spec.settings.attempts_mut() {
                     s.hessian_mode = m;
                 }
             }
@@ -90,7 +90,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(n) = args.max_iterations {
-        for s in std::iter::once(&mut spec.settings).chain(&mut spec.fallbacks) {
+        for s in spec.settings.attempts_mut() {
             s.max_iterations = n;
         }
     }

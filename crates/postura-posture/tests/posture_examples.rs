@@ -5,7 +5,7 @@
 //! effort limits, joint limits, contact geometry by forward kinematics, friction cones,
 //! collision margins. The infeasible example fails with a clear status.
 use nalgebra::{Matrix3, Vector3};
-use postura::posture::{load_scenario, ScenarioOptions};
+use postura_posture::{load_scenario, ScenarioOptions};
 use postura_robot::{
     load_robot, CollisionModel, CollisionOptions, ConvexShape, Data, ExternalWrench, Model,
     RootKind,
@@ -18,11 +18,10 @@ fn examples_dir() -> PathBuf {
 }
 
 fn robots_root() -> Option<PathBuf> {
-    let root = match std::env::var_os("POSTURA_ROBOTS") {
-        Some(r) => PathBuf::from(r),
-        None => postura_robot::shared_dir().join("robots"),
-    };
-    root.is_dir().then_some(root)
+    match std::env::var_os("POSTURA_ROBOTS") {
+        Some(r) => Some(PathBuf::from(r)),
+        None => postura_robot::shared_data_for_tests("robots"),
+    }
 }
 
 fn v3(v: &Value) -> Vector3<f64> {
@@ -484,7 +483,6 @@ fn humanoid_two_hands_solves_and_checks() {
 #[test]
 fn shared_robot_examples_solve_and_check() {
     let Some(root) = robots_root() else {
-        eprintln!("skipping: ../shared/robots not found (set POSTURA_SHARED or POSTURA_ROBOTS)");
         return;
     };
     for name in [
@@ -530,5 +528,5 @@ fn infeasible_example_fails_with_a_clear_status() {
 #[test]
 fn default_scenario_is_the_wall_example() {
     let text = std::fs::read_to_string(examples_dir().join("humanoid_wall.toml")).unwrap();
-    assert_eq!(text, postura::posture::DEFAULT_SCENARIO);
+    assert_eq!(text, postura_posture::DEFAULT_SCENARIO);
 }

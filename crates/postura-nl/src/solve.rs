@@ -197,10 +197,15 @@ impl NlOptions {
 /// Maps a termination status to AMPL's `solve_result_num` and a short text.
 ///
 /// 0 solved; 100 solved with reduced accuracy (the trust region collapsed at a feasible
-/// point); 200 locally infeasible; 400/401 iteration limits; 500–504 failures.
+/// point); 110 feasible, (16) holding only to tolerances scaled by huge multipliers;
+/// 200 locally infeasible; 400/401 iteration limits; 500–504 failures.
 pub fn solve_result_num(status: Status, feasible: bool) -> (i32, &'static str) {
     match status {
         Status::Converged => (0, "Optimal solution found"),
+        Status::ConvergedLargeMultipliers => (
+            110,
+            "Feasible point; KKT conditions hold only to tolerances scaled by huge multipliers",
+        ),
         Status::SmallTrustRegion if feasible => (
             100,
             "Trust region too small at a feasible point; solution may be inaccurate",
@@ -497,13 +502,17 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
     let (code, text) = solve_result_num(result.status, feasible);
     let objective_value = objective.map_or(0.0, |_| sign * result.cost);
     let message = format!(
-        "Postura {}: {}; objective {}; {} iterations ({} in restoration); max violation {:.3e}",
+        "Postura {}: {}; objective {}; {} iterations ({} in restoration); max violation {:.3e}; \
+         stationarity {:.3e}; complementarity {:.3e}; max multiplier {:.3e}",
         env!("CARGO_PKG_VERSION"),
         text,
         fmt_g(objective_value),
         result.iterations,
         result.restoration_iterations,
-        max_violation
+        max_violation,
+        result.kkt.stationarity,
+        result.kkt.complementarity,
+        result.kkt.max_multiplier
     );
     Ok(NlSolution {
         status: result.status,

@@ -7,6 +7,12 @@ use std::time::Duration;
 pub enum Status {
     /// The KKT conditions (16) hold to the scaled tolerances.
     Converged,
+    /// (16) holds to the scaled tolerances τ_λ = τ_D (1 + ‖λ‖∞) only because the
+    /// multipliers are huge: with ‖λ‖∞ capped at [`crate::SqpSettings::large_multiplier`]
+    /// in τ_λ, the stationarity or complementarity test fails. The point is feasible, but
+    /// not certified stationary (typically dependent active constraints); the unscaled
+    /// residuals are in [`SolveResult::kkt`].
+    ConvergedLargeMultipliers,
     /// Maximum number of iterations reached in the main phase.
     MaxIterations,
     /// Maximum number of iterations reached in a restoration phase.
@@ -27,8 +33,9 @@ pub enum Status {
 
 impl Status {
     /// All statuses, in a fixed order (for tables).
-    pub const ALL: [Status; 9] = [
+    pub const ALL: [Status; 10] = [
         Self::Converged,
+        Self::ConvergedLargeMultipliers,
         Self::MaxIterations,
         Self::MaxRestorationIterations,
         Self::SocFailure,
@@ -42,6 +49,7 @@ impl Status {
     pub fn as_str(&self) -> &'static str {
         match self {
             Self::Converged => "converged",
+            Self::ConvergedLargeMultipliers => "converged_large_multipliers",
             Self::MaxIterations => "max_iterations",
             Self::MaxRestorationIterations => "max_restoration_iterations",
             Self::SocFailure => "soc_failure",
@@ -52,7 +60,8 @@ impl Status {
             Self::BadProblem => "bad_problem",
         }
     }
-    /// True for [`Status::Converged`].
+    /// True for [`Status::Converged`] only ([`Status::ConvergedLargeMultipliers`] is not a
+    /// certified KKT point).
     pub fn is_converged(&self) -> bool {
         matches!(self, Self::Converged)
     }
@@ -137,15 +146,19 @@ pub struct SolveStats {
     pub total_time: Duration,
 }
 
-/// KKT residuals at the returned point.
+/// KKT residuals at the returned point, unscaled (the test (16) compares them with
+/// τ_x and τ_λ).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct KktResiduals {
     /// ‖∇_z L‖∞ (projected on the tangent space).
     pub stationarity: f64,
     /// Largest constraint violation.
     pub primal: f64,
-    /// Largest complementarity defect (multiplier of the wrong sign or on an inactive row).
+    /// Largest complementarity defect of (16): |λ_i| on a row inactive by more than τ_x,
+    /// the wrong-signed part of λ_i on an active row.
     pub complementarity: f64,
+    /// ‖λ‖∞, the largest multiplier magnitude (what τ_λ scales with).
+    pub max_multiplier: f64,
 }
 
 /// The outcome of a solve. On failure `x` is the best point found (least violation,

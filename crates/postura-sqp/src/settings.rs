@@ -125,6 +125,11 @@ pub struct SqpSettings {
     pub cautious_growth: bool,
     /// Record a per-iteration log in the result, default true.
     pub record_log: bool,
+    /// The multiplier magnitude above which the scaling of τ_λ = τ_D (1 + ‖λ‖∞) no longer
+    /// certifies (16), default 1e6: when (16) holds with the scaled τ_λ but not with
+    /// ‖λ‖∞ capped at this value, the solve ends with
+    /// [`crate::Status::ConvergedLargeMultipliers`] instead of `Converged`.
+    pub large_multiplier: f64,
     /// Settings of the QP solver.
     pub qp: QpSettings,
 }
@@ -144,6 +149,7 @@ impl SqpSettings {
             ("mu_min", self.mu_min),
             ("restoration_mu_min", self.restoration_mu_min),
             ("initial_hessian_scale", self.initial_hessian_scale),
+            ("large_multiplier", self.large_multiplier),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!(
@@ -194,6 +200,7 @@ impl Default for SqpSettings {
             resume_restoration: false,
             cautious_growth: false,
             record_log: true,
+            large_multiplier: 1e6,
             qp: QpSettings::default(),
         }
     }

@@ -159,7 +159,7 @@ impl SqpSolver {
 
     /// ∇L at x (`grad_l`) and at x⁺ (`grad_l_new`) with the same multipliers, over the
     /// columns of each row's term only (the others are zero).
-    fn lagrangian_gradients(&mut self, problem: &Problem, restoration: bool) {
+    pub(super) fn lagrangian_gradients(&mut self, problem: &Problem, restoration: bool) {
         let ws = &mut self.ws;
         let lam: &[f64] = if restoration {
             &ws.lambda_rest

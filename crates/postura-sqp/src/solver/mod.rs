@@ -13,6 +13,8 @@ mod qp_step;
 mod restoration;
 mod soc;
 mod termination;
+#[cfg(test)]
+mod tests;
 mod workspace;
 
 use crate::bunch_kaufman::BunchKaufman;
@@ -234,7 +236,8 @@ impl SqpSolver {
             if let Some((sets, resume)) = st.restoration.take() {
                 match self.restoration(problem, &mut st, sets, resume) {
                     Ok(ended) => {
-                        st.filter.force(st.f, st.v);
+                        // The restored point is acceptable to the filter (the phase ends
+                        // only then), which is left as it is (Fletcher–Leyffer).
                         st.carried_qp = true;
                         st.resumable = Some(ended);
                     }
@@ -328,8 +331,7 @@ impl SqpSolver {
         // KKT test (16) at x with the QP multipliers.
         let kkt = self.kkt(problem);
         let step_norm = inf_norm(&self.ws.z);
-        let (tau_x, tau_l) = self.tolerances(true);
-        if kkt.stationarity <= tau_l && kkt.primal <= tau_x && kkt.complementarity <= tau_l {
+        if let Some(status) = self.kkt_test(&kkt) {
             self.ws.lambda.copy_from_slice(&self.ws.lambda_qp);
             let pair = (st.f, st.v);
             st.record(
@@ -340,7 +342,7 @@ impl SqpSolver {
                 QpStatus::Optimal,
                 true,
             );
-            return Flow::Stop(Status::Converged);
+            return Flow::Stop(status);
         }
         let (accepted, evaluated) = self.main_trial(problem, st, prev_rejected);
         let pair = (st.f, st.v);

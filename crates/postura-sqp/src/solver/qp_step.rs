@@ -238,6 +238,14 @@ impl SqpSolver {
         (0.5 * rho.min(size)).max(self.settings.rho_min)
     }
 
+    /// Whether the trust radius limits the step in `ws.z`: some coordinate within a
+    /// relative 1e-6 of ±ρ z_t (the QP meets a bound to a few ulps of its O(1) data,
+    /// which for a tiny radius is far from the radius' own rounding).
+    pub(super) fn radius_binds(&self, rho: f64) -> bool {
+        let ws = &self.ws;
+        (0..ws.n).any(|j| ws.z[j].abs() >= (1.0 - 1e-6) * rho * ws.typical[j])
+    }
+
     /// Whether the step in `ws.z` reaches the trust region's boundary in some coordinate.
     pub(super) fn step_hits_trust_region(&self, rho: f64) -> bool {
         let ws = &self.ws;

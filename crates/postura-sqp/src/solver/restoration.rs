@@ -76,21 +76,19 @@ impl SqpSolver {
             self.current_sets = Some(ph.sets.clone());
             // φ and the violation of the kept rows at x.
             self.restoration_gradient(problem, &ph.sets, false);
-            let current = (
-                phi(&self.ws.c, problem, &ph.sets),
-                rest_violation(&self.ws.c, problem, &ph.sets),
-            );
+            let current = restoration_pair(&self.ws.c, problem, &ph.sets);
             if let QpNext::Restart = self.restoration_qp(problem, st, &mut ph, current)? {
                 continue;
             }
-            self.restoration_multipliers(&ph.sets);
+            self.restoration_multipliers();
             let step = inf_norm(&self.ws.z);
             let predicted = self.predicted_reduction();
             let tau_x = self.settings.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
             // φ cannot decrease any more while the kept rows hold (z = 0 feasible for the
             // restoration QP, so its optimal model decrease is ≥ 0).
             let stalled = current.1 <= tau_x && predicted <= 1e-14 * (1.0 + current.0.abs());
-            if step <= tau_x || stalled {
+            // A short step is a stationary point of φ only when the radius does not bind.
+            if (step <= tau_x && !self.radius_binds(st.rho)) || stalled {
                 // A stationary point of the violation with the QP still infeasible.
                 st.record(
                     Phase::Restoration,
@@ -133,9 +131,10 @@ impl SqpSolver {
                 st.rho = (2.0 * st.rho).min(self.settings.rho_max);
             }
             self.restored_point(problem, st);
-            // Is QP (18) feasible again?
+            // Is QP (18) feasible again, at a point the main filter accepts?
             let req = QpRequest::main(st.rho);
             match self.assemble_and_solve(problem, &st.hmain, req, &mut st.stats) {
+                QpOutcome::Optimal if !st.filter.accepts(st.f, st.v) => {}
                 QpOutcome::Optimal => {
                     self.current_sets = None;
                     self.ws.diag = None;
@@ -191,18 +190,13 @@ impl SqpSolver {
         }
     }
 
-    /// λ of the restoration Lagrangian φ + λᵀc: QP multipliers plus the ±1 of (20).
-    fn restoration_multipliers(&mut self, sets: &RestorationSets) {
+    /// λ_F of the restoration Lagrangian L_R = φ + λ_Fᵀc: the restoration QP's row
+    /// multipliers. φ enters L_R once, through its own gradient ∇φ (`grad_phi`, the
+    /// "cost" of the restoration Hessian); the −1/+1 of (20) on I_l/I_u are ∇φ's
+    /// coefficients and are not added to λ_F.
+    pub(super) fn restoration_multipliers(&mut self) {
         let ws = &mut self.ws;
-        for i in 0..ws.m {
-            ws.lambda_rest[i] = ws.lambda_qp[i];
-        }
-        for &i in &sets.lower {
-            ws.lambda_rest[i] -= 1.0;
-        }
-        for &i in &sets.upper {
-            ws.lambda_rest[i] += 1.0;
-        }
+        ws.lambda_rest.copy_from_slice(&ws.lambda_qp);
     }
 
     /// Evaluates the restoration trial and judges it on (φ, v_F) against the phase's
@@ -216,17 +210,16 @@ impl SqpSolver {
         current: (f64, f64),
         predicted: f64,
     ) -> Result<(bool, bool), Status> {
+        // With an individual main Hessian the cost terms' gradients are evaluated too: the
+        // accepted point's become the main phase's old gradients.
         if self
-            .evaluate_trial(problem, false, &mut st.stats, false)
+            .evaluate_trial(problem, st.individual, &mut st.stats, false)
             .is_none()
         {
             return Ok((false, false));
         }
         self.restoration_gradient(problem, &ph.sets, true);
-        let trial = (
-            phi(&self.ws.c_trial, problem, &ph.sets),
-            rest_violation(&self.ws.c_trial, problem, &ph.sets),
-        );
+        let trial = restoration_pair(&self.ws.c_trial, problem, &ph.sets);
         let acc = fl_accept(&ph.filter, &self.settings, current, trial, predicted);
         if acc.accept {
             if acc.h_type {
@@ -242,7 +235,7 @@ impl SqpSolver {
             rho: st.rho,
             filter: &ph.filter,
             current,
-            individual: false,
+            individual: st.individual,
         };
         match self.try_soc(problem, &ph.hess, &ctx, &mut st.stats)? {
             Some(soc) => {
@@ -306,7 +299,12 @@ impl SqpSolver {
     }
 
     /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`).
-    fn restoration_gradient(&mut self, problem: &Problem, sets: &RestorationSets, trial: bool) {
+    pub(super) fn restoration_gradient(
+        &mut self,
+        problem: &Problem,
+        sets: &RestorationSets,
+        trial: bool,
+    ) {
         let ws = &mut self.ws;
         let (jac, out) = if trial {
             (&ws.jac_trial, &mut ws.grad_phi_trial)
@@ -330,6 +328,12 @@ impl SqpSolver {
     fn current_cost(&self, problem: &Problem) -> f64 {
         problem.costs.iter().map(|t| t.value[0]).sum()
     }
+}
+
+/// The pair (φ, v_F) on which every restoration trial is judged against the phase's
+/// filter, at constraint values c.
+pub(super) fn restoration_pair(c: &[f64], problem: &Problem, sets: &RestorationSets) -> (f64, f64) {
+    (phi(c, problem, sets), rest_violation(c, problem, sets))
 }
 
 /// Restoration objective φ of (20).

@@ -3,7 +3,7 @@
 
 use super::acceptance::fl_accept;
 use super::qp_step::{QpKind, QpOutcome, QpRequest};
-use super::restoration::phi;
+use super::restoration::restoration_pair;
 use super::SqpSolver;
 use crate::filter::Filter;
 use crate::hessian::QuasiNewton;
@@ -82,30 +82,34 @@ impl SqpSolver {
             self.ws.saved_lambda = saved_lambda;
             return Ok(None);
         };
-        let (fm, ftm) = match ctx.kind {
-            QpKind::Main => (ctx.current.0, ft),
-            QpKind::Restoration => {
-                let sets = self.current_sets.as_ref().expect("restoration sets");
-                (
-                    phi(&self.ws.c, problem, sets),
-                    phi(&self.ws.c_trial, problem, sets),
-                )
-            }
-        };
-        let acc = fl_accept(
-            ctx.filter,
-            &self.settings,
-            (fm, ctx.current.1),
-            (ftm, vt),
-            predicted,
-        );
+        // The same measures as every trial of the phase: (f, v) in the main phase, (φ, v_F)
+        // in restoration.
+        let pair = self.soc_trial_pair(problem, ctx.kind, (ft, vt));
+        let acc = fl_accept(ctx.filter, &self.settings, ctx.current, pair, predicted);
         if !acc.accept {
             self.ws.lambda_qp.copy_from_slice(&saved_lambda);
         }
         self.ws.saved_lambda = saved_lambda;
         Ok(acc.accept.then_some(SocAccepted {
-            pair: (ftm, vt),
+            pair,
             h_type: acc.h_type,
         }))
+    }
+
+    /// The pair a corrected trial is judged on: its (f, v) in the main phase, its
+    /// (φ, v_F) for the running restoration sets in restoration.
+    pub(super) fn soc_trial_pair(
+        &self,
+        problem: &Problem,
+        kind: QpKind,
+        evaluated: (f64, f64),
+    ) -> (f64, f64) {
+        match kind {
+            QpKind::Main => evaluated,
+            QpKind::Restoration => {
+                let sets = self.current_sets.as_ref().expect("restoration sets");
+                restoration_pair(&self.ws.c_trial, problem, sets)
+            }
+        }
     }
 }

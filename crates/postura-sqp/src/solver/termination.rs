@@ -58,7 +58,27 @@ impl SqpSolver {
             stationarity: inf_norm(r),
             primal: max_violation(&ws.c, l, u),
             complementarity: complementarity(&ws.c, l, u, &ws.lambda_qp, tau_x),
+            max_multiplier: inf_norm(&ws.lambda_qp),
         }
+    }
+
+    /// The KKT test (16) on the residuals at x with the last QP's multipliers: `Converged`
+    /// when it holds with τ_λ = τ_D (1 + ‖λ‖∞), `ConvergedLargeMultipliers` when it holds
+    /// so only because ‖λ‖∞ exceeds [`crate::SqpSettings::large_multiplier`] (it fails
+    /// with ‖λ‖∞ capped there), None when it does not hold.
+    pub(super) fn kkt_test(&self, kkt: &KktResiduals) -> Option<Status> {
+        let (tau_x, tau_l) = self.tolerances(true);
+        let dual_ok = |tau: f64| kkt.stationarity <= tau && kkt.complementarity <= tau;
+        if !(kkt.primal <= tau_x && dual_ok(tau_l)) {
+            return None;
+        }
+        let s = &self.settings;
+        let capped = s.dual_tolerance * (1.0 + kkt.max_multiplier.min(s.large_multiplier));
+        Some(if dual_ok(capped) {
+            Status::Converged
+        } else {
+            Status::ConvergedLargeMultipliers
+        })
     }
 
     /// The result: the current point on success, the best point otherwise, with the KKT
@@ -70,7 +90,10 @@ impl SqpSolver {
         status: Status,
         t_start: Instant,
     ) -> SolveResult {
-        let converged = status == Status::Converged;
+        let converged = matches!(
+            status,
+            Status::Converged | Status::ConvergedLargeMultipliers
+        );
         if !converged {
             let (bv, bf) = st.best;
             if super::acceptance::better(bv, bf, (st.v, st.f), self.tolerances(false).0) {
@@ -87,7 +110,7 @@ impl SqpSolver {
         st.stats.evaluations += 1;
         let kkt = kkt_residuals(problem, &x, &c, &g, &jac, &lambda);
         let max_violation = max_violation(&c, problem.lower(), problem.upper());
-        let message = self.message(problem, status, &st, (&c, max_violation));
+        let message = self.message(problem, status, &st, &kkt, (&c, max_violation));
         st.stats.total_time = t_start.elapsed();
         SolveResult {
             status,
@@ -113,12 +136,18 @@ impl SqpSolver {
         problem: &Problem,
         status: Status,
         st: &IterationState,
+        kkt: &KktResiduals,
         (c, max_violation): (&[f64], f64),
     ) -> String {
         let iterations = st.iterations;
         let set = &self.settings;
         match status {
             Status::Converged => format!("converged in {iterations} iterations"),
+            Status::ConvergedLargeMultipliers => format!(
+                "stopped in {iterations} iterations at a feasible point where (16) holds only \
+                 to tolerances scaled by multipliers up to {:.1e}",
+                kkt.max_multiplier
+            ),
             Status::MaxIterations => {
                 format!("{} iterations without convergence", set.max_iterations)
             }
@@ -273,12 +302,15 @@ fn kkt_residuals(
         stationarity: inf_norm(&r),
         primal: max_violation(c, l, u),
         complementarity: complementarity(c, l, u, lambda, 1e-8 * (1.0 + inf_norm(x))),
+        max_multiplier: inf_norm(lambda),
     }
 }
 
-/// Largest complementarity defect of (16): a multiplier of the wrong sign, or a
-/// multiplier on a row that is not active (weighted by its distance to the bound).
-fn complementarity(c: &[f64], l: &[f64], u: &[f64], lambda: &[f64], tau_x: f64) -> f64 {
+/// Largest complementarity defect of (16): on a row within τ_x of its lower bound (or
+/// below it) λ_i may be negative, within τ_x of its upper bound positive, and on a row
+/// strictly inside [l_i + τ_x, u_i − τ_x] it must vanish; the defect is the part of λ_i
+/// outside what its case allows (equality rows have none).
+pub(super) fn complementarity(c: &[f64], l: &[f64], u: &[f64], lambda: &[f64], tau_x: f64) -> f64 {
     let mut worst: f64 = 0.0;
     for i in 0..c.len() {
         if l[i] == u[i] {
@@ -287,20 +319,11 @@ fn complementarity(c: &[f64], l: &[f64], u: &[f64], lambda: &[f64], tau_x: f64) 
         let li = lambda[i];
         let at_lower = (c[i] - l[i]).abs() <= tau_x || c[i] < l[i];
         let at_upper = (c[i] - u[i]).abs() <= tau_x || c[i] > u[i];
-        let defect = if li < 0.0 {
-            if at_lower {
-                0.0
-            } else {
-                -li * ((c[i] - l[i]).min(1.0))
-            }
-        } else if li > 0.0 {
-            if at_upper {
-                0.0
-            } else {
-                li * ((u[i] - c[i]).min(1.0))
-            }
-        } else {
-            0.0
+        let defect = match (at_lower, at_upper) {
+            (true, true) => 0.0,
+            (true, false) => li.max(0.0),
+            (false, true) => (-li).max(0.0),
+            (false, false) => li.abs(),
         };
         worst = worst.max(defect);
     }

@@ -768,7 +768,13 @@ fn status_of(o: Outcome) -> QpStatus {
 
 /// `out ← H z` from the data of `hessian` (a factor: through U, `H = Uᵀ U`).
 #[inline(always)]
-fn hessian_times(hessian: Hessian<'_>, ufac: &[f64], z: &[f64], out: &mut Vec<f64>, t: &mut Vec<f64>) {
+fn hessian_times(
+    hessian: Hessian<'_>,
+    ufac: &[f64],
+    z: &[f64],
+    out: &mut Vec<f64>,
+    t: &mut Vec<f64>,
+) {
     match hessian {
         Hessian::Matrix(h) | Hessian::InverseFactor { h, .. } => proximal::hess_times(h, z, out),
         Hessian::Factor(_) => {
@@ -1164,7 +1170,15 @@ impl QpSolver {
         };
         let data = main_data!(self, problem);
         let initial = &self.initial;
-        let out = proximal::run(&mut self.engine, &data, h, initial, &tol, &lim, &mut self.prox);
+        let out = proximal::run(
+            &mut self.engine,
+            &data,
+            h,
+            initial,
+            &tol,
+            &lim,
+            &mut self.prox,
+        );
         Finish {
             status: match out {
                 ProxOutcome::Optimal => QpStatus::Optimal,

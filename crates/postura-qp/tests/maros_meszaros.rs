@@ -65,7 +65,10 @@ fn load(dir: &std::path::Path, name: &str) -> Problem {
     let entry = &man["problems"][name];
     let text = std::fs::read_to_string(dir.join(format!("{name}.json"))).expect("problem");
     let file: serde_json::Value = serde_json::from_str(&text).expect("problem JSON");
-    let (n, m) = (file["n"].as_u64().unwrap() as usize, file["m"].as_u64().unwrap() as usize);
+    let (n, m) = (
+        file["n"].as_u64().unwrap() as usize,
+        file["m"].as_u64().unwrap() as usize,
+    );
     let inst = &file["instances"][0];
     let qp = OwnedQp {
         h: matrix(&inst["H"], n, n),
@@ -160,7 +163,11 @@ fn check_published(dir: &std::path::Path, name: &str) -> Result<QpStatus, QpErro
     );
     if p.psd {
         assert_eq!(sol.status, QpStatus::Optimal, "{name}");
-        assert!(err <= 1e-6, "{name}: objective {f} vs published {}", p.published);
+        assert!(
+            err <= 1e-6,
+            "{name}: objective {f} vs published {}",
+            p.published
+        );
         assert!(vp <= 1e-6, "{name}: scaled violation {vp:e}");
         assert!(vd <= 1e-6, "{name}: scaled KKT residual {vd:e}");
         assert!(
@@ -239,8 +246,14 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
             );
             if sol.status == QpStatus::Optimal {
                 optimal += 1;
-                assert!(vp <= 1e-7, "{name} δ={delta:e}: optimal with violation {vp:e}");
-                assert!(vd <= 1e-7, "{name} δ={delta:e}: optimal with KKT residual {vd:e}");
+                assert!(
+                    vp <= 1e-7,
+                    "{name} δ={delta:e}: optimal with violation {vp:e}"
+                );
+                assert!(
+                    vd <= 1e-7,
+                    "{name} δ={delta:e}: optimal with KKT residual {vd:e}"
+                );
             } else {
                 other += 1;
             }

@@ -245,6 +245,7 @@ fn status_name(s: QpStatus) -> &'static str {
         QpStatus::Infeasible => "infeasible",
         QpStatus::MaxIterations => "max_iterations",
         QpStatus::NumericalFailure => "numerical_failure",
+        QpStatus::Unbounded => "unbounded",
     }
 }
 

@@ -1,0 +1,106 @@
+//! `[[cost]]`: the terms of the cost — distance to a reference posture (`posture`),
+//! contact forces (`forces`), joint torques (`torques`), a desired contact force
+//! (`desired_force`).
+
+use super::toml_types::CostToml;
+use super::{robot_index, v, Ctx, ScenarioError};
+use crate::problem::{CostSpec, PostureSpec};
+
+/// The cost term of table `i` on the robots and contacts of `spec`.
+pub(super) fn parse_cost(
+    ctx: &Ctx<'_>,
+    i: usize,
+    c: &CostToml,
+    spec: &PostureSpec,
+) -> Result<CostSpec, ScenarioError> {
+    let f = format!("cost[{i}] ({})", c.kind.get_ref());
+    let at = c.kind.span().start;
+    if !(c.weight.is_finite() && c.weight >= 0.0) {
+        return ctx.err(at, format!("{f}.weight"), "must be finite and ≥ 0");
+    }
+    match c.kind.get_ref().as_str() {
+        "posture" => posture_cost(ctx, &f, c, spec),
+        "forces" => Ok(CostSpec::Forces { weight: c.weight }),
+        "torques" => Ok(CostSpec::Torques {
+            robot: robot_index(ctx, &spec.robots, &format!("{f}.robot"), &c.robot, at)?,
+            weight: c.weight,
+        }),
+        "desired_force" => desired_force_cost(ctx, &f, c, spec),
+        other => ctx.err(
+            at,
+            format!("{f}.type"),
+            format!("unknown cost type '{other}' (posture, forces, torques, desired_force)"),
+        ),
+    }
+}
+
+/// `posture`: distance to the SRDF posture `reference` (joints; its base is the initial
+/// one) or to the initial configuration.
+fn posture_cost(
+    ctx: &Ctx<'_>,
+    f: &str,
+    c: &CostToml,
+    spec: &PostureSpec,
+) -> Result<CostSpec, ScenarioError> {
+    let at = c.kind.span().start;
+    let ri = robot_index(ctx, &spec.robots, &format!("{f}.robot"), &c.robot, at)?;
+    let rs = &spec.robots[ri];
+    let reference = match &c.reference {
+        None => rs.initial.clone(),
+        Some(n) => match rs.model.reference_posture(n.get_ref()) {
+            Some(x) => {
+                let mut x = x.to_vec();
+                x[..rs.model.base_repr()].copy_from_slice(&rs.initial[..rs.model.base_repr()]);
+                x
+            }
+            None => {
+                return ctx.err(
+                    n.span().start,
+                    format!("{f}.reference"),
+                    format!("unknown posture '{}'", n.get_ref()),
+                )
+            }
+        },
+    };
+    Ok(CostSpec::Posture {
+        robot: ri,
+        weight: c.weight,
+        base_weight: c.base_weight.unwrap_or(0.0),
+        reference,
+    })
+}
+
+/// `desired_force` (34): the force of `contact` along `direction` near `value` (N).
+fn desired_force_cost(
+    ctx: &Ctx<'_>,
+    f: &str,
+    c: &CostToml,
+    spec: &PostureSpec,
+) -> Result<CostSpec, ScenarioError> {
+    let at = c.kind.span().start;
+    let Some(cn) = &c.contact else {
+        return ctx.err(at, format!("{f}.contact"), "required");
+    };
+    let Some(k) = spec.contacts.iter().position(|x| &x.name == cn.get_ref()) else {
+        return ctx.err(
+            cn.span().start,
+            format!("{f}.contact"),
+            format!("unknown contact '{}'", cn.get_ref()),
+        );
+    };
+    let Some(d) = c.direction else {
+        return ctx.err(at, format!("{f}.direction"), "required");
+    };
+    if v(d).norm().is_nan() || v(d).norm() <= 1e-9 {
+        return ctx.err(at, format!("{f}.direction"), "zero direction");
+    }
+    let Some(val) = c.value.filter(|x| x.is_finite()) else {
+        return ctx.err(at, format!("{f}.value"), "required, finite (N)");
+    };
+    Ok(CostSpec::DesiredForce {
+        contact: k,
+        direction: v(d),
+        value: val,
+        weight: c.weight,
+    })
+}

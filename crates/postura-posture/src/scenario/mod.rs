@@ -1,0 +1,306 @@
+//! TOML scenario files: robots, environment, contacts, tasks, costs and solver settings,
+//! turned into a [`PostureSpec`]. Every error names the file, the line and the field.
+//!
+//! Format (all sections optional except one `[[robot]]`; lengths in m, angles in rad,
+//! quaternions (w, x, y, z)):
+//!
+//! ```toml
+//! gravity = [0, 0, -9.81]
+//!
+//! [solver]                         # SqpSettings overrides (defaults: PostureSettings::solver_defaults)
+//! max_iterations = 300
+//! hessian_update = "bfgs-self-scaled"   # "bfgs" | "bfgs-self-scaled" | "sr1"
+//! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
+//! # rho_max, hessian_mode, restoration_hessian_update, restoration_hessian_mode,
+//! # soc_in_main_phase, initial_hessian_scale, resume_restoration, cautious_growth,
+//! # regularize_bfgs (the μ_min floor on BFGS approximations; default true),
+//! # elastic_regularization (of the QP's infeasibility diagnosis), mu_min,
+//! # restoration_mu_min (Bunch–Kaufman regularization floors, main phase / restoration)
+//!
+//! [[solver.fallback]]              # tried in turn, from the same start, when a solve fails;
+//! rho_initial = 1000               # each starts from [solver] and overrides the same keys.
+//! rho_max = 1000                   # Absent: this one retry (PostureSettings::wide_trust_region_retry);
+//!                                  # `fallback = []` in [solver] solves once.
+//!
+//! [[robot]]
+//! name = "humanoid"
+//! urdf = "builtin:humanoid"        # or a path relative to the robots root
+//! srdf = "talos_data/srdf/talos.srdf"   # optional
+//! fixed_base = false
+//! initial_posture = "half_sitting" # SRDF group state (default: half_sitting if any)
+//! initial_base = { translation = [0, 0, 0.9], rotation_wxyz = [1, 0, 0, 0] }
+//! initial_joints = { knee_joint = 0.3 }
+//! torque_limits = true
+//! self_collision = 0.005           # threshold ε (m); omit for none
+//! self_collision_activation = 0.2  # optional: only pairs closer than this initially
+//!
+//! [[object]]
+//! name = "ground"
+//! type = "plane"                   # plane | box | sphere | capsule | mesh
+//! point = [0, 0, 0]
+//! normal = [0, 0, 1]
+//! x_axis = [1, 0, 0]               # optional; half_extents = [a, b] bounds the plane
+//! collision = 0.005                # threshold ε; omit for no collision constraint
+//! ignore_links = ["left_foot"]
+//!
+//! [[contact]]
+//! name = "left_foot"
+//! link = "left_sole"
+//! type = "planar"                  # planar | point | fixed
+//! surface = "ground"
+//! sole = [0.1, 0.05]               # rectangle half extents (or corners = [[x, y], ...])
+//! friction = 0.7                   # 0: frictionless
+//! cone = "pyramid"                 # pyramid | exact; faces = 4
+//!
+//! [[task]]
+//! type = "com"                     # position | orientation | com | gaze
+//! lower = [-0.05, -0.05, -inf]
+//! upper = [0.05, 0.05, inf]
+//!
+//! [[cost]]
+//! type = "posture"                 # posture | forces | torques | desired_force
+//! weight = 1.0
+//! ```
+
+mod contacts;
+mod costs;
+mod objects;
+mod robots;
+mod solver;
+mod tasks;
+mod toml_types;
+
+use crate::problem::*;
+use nalgebra::{Matrix3, Vector3};
+use postura_robot::Model;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+use toml_types::FileToml;
+
+/// An error in a scenario file, with its location.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}:{line}: {field}: {message}")]
+pub struct ScenarioError {
+    /// The file (as given).
+    pub file: String,
+    /// 1-based line.
+    pub line: usize,
+    /// The field path (e.g. `contact[1] 'left_foot'.surface`).
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Where robot files are looked up.
+#[derive(Debug, Clone, Default)]
+pub struct ScenarioOptions {
+    /// Root for relative robot paths (`--robots DIR`, else `$POSTURA_ROBOTS`, else
+    /// `<shared>/robots` when present, else the scenario's folder).
+    pub robots_root: Option<PathBuf>,
+}
+
+impl ScenarioOptions {
+    /// The robots root from an explicit value, `$POSTURA_ROBOTS`, or `<shared>/robots`.
+    pub fn resolve(explicit: Option<PathBuf>) -> Self {
+        let root = explicit
+            .or_else(|| std::env::var_os("POSTURA_ROBOTS").map(PathBuf::from))
+            .or_else(|| Some(postura_robot::shared_dir().join("robots")).filter(|d| d.is_dir()));
+        Self { robots_root: root }
+    }
+}
+
+/// Parses a scenario from its text (`file` names it in errors; relative paths are
+/// resolved against `options.robots_root` or the file's folder).
+pub fn parse_scenario(
+    text: &str,
+    file: &str,
+    options: &ScenarioOptions,
+) -> Result<PostureSpec, ScenarioError> {
+    let dir = Path::new(file)
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    let ctx = Ctx {
+        file,
+        text,
+        dir,
+        robots_root: options.robots_root.clone(),
+    };
+    let doc: FileToml = toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(1, |s| ctx.line(s.start));
+        ScenarioError {
+            file: file.to_string(),
+            line,
+            field: "syntax".into(),
+            message: e.message().to_string(),
+        }
+    })?;
+    let mut spec = PostureSpec {
+        settings: solver::posture_settings(&ctx, &doc.solver)?,
+        ..PostureSpec::default()
+    };
+    if doc.robot.is_empty() {
+        return ctx.err(0, "robot", "a scenario needs at least one [[robot]]");
+    }
+    let gravity = doc.gravity.map(v).unwrap_or(Vector3::new(0.0, 0.0, -9.81));
+    if !gravity.iter().all(|g| g.is_finite()) {
+        return ctx.err(0, "gravity", "must be finite");
+    }
+    for (i, r) in doc.robot.iter().enumerate() {
+        let robot = robots::parse_robot(&ctx, i, r, gravity, &spec.robots)?;
+        spec.robots.push(robot);
+    }
+    for (i, o) in doc.object.iter().enumerate() {
+        let object = objects::parse_object(&ctx, i, o, &spec.robots, &spec.environment)?;
+        spec.environment.push(object);
+    }
+    for (i, c) in doc.contact.iter().enumerate() {
+        let contact = contacts::parse_contact(&ctx, i, c, &spec)?;
+        spec.contacts.push(contact);
+    }
+    for (i, t) in doc.task.iter().enumerate() {
+        let task = tasks::parse_task(&ctx, i, t, &spec.robots)?;
+        spec.tasks.push(task);
+    }
+    for (i, c) in doc.cost.iter().enumerate() {
+        let cost = costs::parse_cost(&ctx, i, c, &spec)?;
+        spec.costs.push(cost);
+    }
+    Ok(spec)
+}
+
+/// The file being read: its name and text (for error locations) and where its relative
+/// paths resolve.
+struct Ctx<'a> {
+    file: &'a str,
+    text: &'a str,
+    dir: PathBuf,
+    robots_root: Option<PathBuf>,
+}
+
+impl Ctx<'_> {
+    /// The 1-based line of a byte offset.
+    fn line(&self, offset: usize) -> usize {
+        self.text[..offset.min(self.text.len())]
+            .bytes()
+            .filter(|b| *b == b'\n')
+            .count()
+            + 1
+    }
+
+    /// An error at `offset` on `field`.
+    fn err<T>(
+        &self,
+        offset: usize,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Result<T, ScenarioError> {
+        Err(ScenarioError {
+            file: self.file.to_string(),
+            line: self.line(offset),
+            field: field.into(),
+            message: message.into(),
+        })
+    }
+
+    /// A path of the file: absolute as is; relative under the robots root when it exists
+    /// there (or nowhere beside the file), else beside the file.
+    fn resolve(&self, p: &str) -> PathBuf {
+        let path = Path::new(p);
+        if path.is_absolute() {
+            return path.to_path_buf();
+        }
+        match &self.robots_root {
+            Some(r) if r.join(path).exists() || !self.dir.join(path).exists() => r.join(path),
+            _ => self.dir.join(path),
+        }
+    }
+}
+
+/// The rotation of a (w, x, y, z) quaternion, normalized; `None` when zero or not finite.
+fn quat(q: [f64; 4]) -> Option<Matrix3<f64>> {
+    let n = q.iter().map(|a| a * a).sum::<f64>().sqrt();
+    if n.is_nan() || n <= 1e-9 || !n.is_finite() {
+        return None;
+    }
+    Some(postura_robot::spatial::quat_wxyz_to_matrix(q))
+}
+
+fn v(a: [f64; 3]) -> Vector3<f64> {
+    Vector3::new(a[0], a[1], a[2])
+}
+
+/// The index of the robot named by `r` (`field` in errors, `at` its table); may be
+/// omitted when there is one robot.
+fn robot_index(
+    ctx: &Ctx<'_>,
+    robots: &[RobotSpec],
+    field: &str,
+    r: &Option<Spanned<String>>,
+    at: usize,
+) -> Result<usize, ScenarioError> {
+    match r {
+        None if robots.len() == 1 => Ok(0),
+        None => ctx.err(at, field, "several robots: name the robot"),
+        Some(n) => match robots.iter().position(|x| &x.name == n.get_ref()) {
+            Some(i) => Ok(i),
+            None => ctx.err(
+                n.span().start,
+                field,
+                format!("unknown robot '{}'", n.get_ref()),
+            ),
+        },
+    }
+}
+
+/// The index of link `l` in `model` (`field` in errors).
+fn link_index(
+    ctx: &Ctx<'_>,
+    field: &str,
+    model: &Model,
+    l: &Spanned<String>,
+) -> Result<usize, ScenarioError> {
+    model.link_index(l.get_ref()).or_else(|_| {
+        ctx.err(
+            l.span().start,
+            field,
+            format!("no link '{}' in robot '{}'", l.get_ref(), model.name()),
+        )
+    })
+}
+
+/// A frame in a link: `frame_rotation_wxyz` (default identity) and `offset` (`f` names
+/// the table, `at` where its errors point).
+fn link_frame(
+    ctx: &Ctx<'_>,
+    at: usize,
+    f: &str,
+    frame_rotation_wxyz: Option<[f64; 4]>,
+    offset: [f64; 3],
+) -> Result<(Matrix3<f64>, Vector3<f64>), ScenarioError> {
+    let rot = match frame_rotation_wxyz {
+        Some(q) => quat(q).map_or_else(
+            || ctx.err(at, format!("{f}.frame_rotation_wxyz"), "zero quaternion"),
+            Ok,
+        )?,
+        None => Matrix3::identity(),
+    };
+    Ok((rot, v(offset)))
+}
+
+/// Reads and parses a scenario file.
+pub fn load_scenario(path: &Path, options: &ScenarioOptions) -> Result<PostureSpec, ScenarioError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: name.clone(),
+        line: 0,
+        field: "file".into(),
+        message: e.to_string(),
+    })?;
+    parse_scenario(&text, &name, options)
+}
+
+/// The built-in default scenario (`postura solve` without argument): the built-in
+/// humanoid standing on both feet with its right hand on a wall. Same text as
+/// `examples/humanoid_wall.toml`.
+pub const DEFAULT_SCENARIO: &str = include_str!("../default_scenario.toml");

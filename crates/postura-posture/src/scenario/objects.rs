@@ -1,0 +1,244 @@
+//! `[[object]]`: environment objects (plane, box, sphere, capsule, convex mesh), their
+//! collision threshold and the links they do not collide with.
+
+use super::toml_types::ObjectToml;
+use super::{quat, v, Ctx, ScenarioError};
+use crate::functions::Plane;
+use crate::problem::{EnvObject, EnvShape, RobotSpec};
+use nalgebra::{Matrix3, Vector3};
+use postura_robot::{ConvexShape, WorldShape};
+
+/// One object table being read: where its errors point and what they name.
+struct Obj<'a> {
+    ctx: &'a Ctx<'a>,
+    o: &'a ObjectToml,
+    /// The table's name in errors (`object[i] 'name'`).
+    f: String,
+    /// Offset of its `type`, where its errors point.
+    at: usize,
+}
+
+impl Obj<'_> {
+    fn err<T>(&self, key: &str, message: impl Into<String>) -> Result<T, ScenarioError> {
+        self.ctx.err(self.at, format!("{}.{key}", self.f), message)
+    }
+
+    /// A required finite 3-vector.
+    fn need3(&self, x: Option<[f64; 3]>, name: &str) -> Result<Vector3<f64>, ScenarioError> {
+        match x {
+            Some(a) if a.iter().all(|c| c.is_finite()) => Ok(v(a)),
+            Some(_) => self.err(name, "must be finite"),
+            None => self.err(name, format!("required for a {}", self.o.kind.get_ref())),
+        }
+    }
+
+    /// A required positive finite number.
+    fn positive(&self, x: Option<f64>, name: &str) -> Result<f64, ScenarioError> {
+        match x {
+            Some(r) if r.is_finite() && r > 0.0 => Ok(r),
+            Some(r) => self.err(name, format!("must be positive, got {r}")),
+            None => self.err(name, format!("required for a {}", self.o.kind.get_ref())),
+        }
+    }
+}
+
+/// The object of table `i`; `robots` resolve `ignore_links`, `environment` holds the
+/// objects read before it (names are unique).
+pub(super) fn parse_object(
+    ctx: &Ctx<'_>,
+    i: usize,
+    o: &ObjectToml,
+    robots: &[RobotSpec],
+    environment: &[EnvObject],
+) -> Result<EnvObject, ScenarioError> {
+    let obj = Obj {
+        ctx,
+        o,
+        f: format!("object[{i}] '{}'", o.name.get_ref()),
+        at: o.kind.span().start,
+    };
+    let rotation = match o.rotation_wxyz {
+        Some(q) => match quat(q) {
+            Some(r) => r,
+            None => return obj.err("rotation_wxyz", "zero or non-finite quaternion"),
+        },
+        None => Matrix3::identity(),
+    };
+    let solid = |shape: ConvexShape, center: Vector3<f64>| {
+        EnvShape::Solid(WorldShape {
+            shape,
+            rotation,
+            translation: center,
+        })
+    };
+    let shape = match o.kind.get_ref().as_str() {
+        "plane" => plane(&obj)?,
+        "box" => {
+            let (shape, center) = box_shape(&obj)?;
+            solid(shape, center)
+        }
+        "sphere" => {
+            let (shape, center) = sphere(&obj)?;
+            solid(shape, center)
+        }
+        "capsule" => {
+            let (shape, center) = capsule(&obj)?;
+            solid(shape, center)
+        }
+        "mesh" => {
+            let (shape, center) = mesh(&obj)?;
+            solid(shape, center)
+        }
+        other => {
+            return obj.err(
+                "type",
+                format!("unknown object type '{other}' (plane, box, sphere, capsule, mesh)"),
+            )
+        }
+    };
+    let ignore = ignored_links(&obj, robots)?;
+    if let Some(m) = o.collision {
+        if !m.is_finite() {
+            return obj.err("collision", "threshold must be finite");
+        }
+    }
+    if environment.iter().any(|x| &x.name == o.name.get_ref()) {
+        return ctx.err(
+            o.name.span().start,
+            format!("{}.name", obj.f),
+            "duplicate object name",
+        );
+    }
+    Ok(EnvObject {
+        name: o.name.get_ref().clone(),
+        shape,
+        collision_margin: o.collision,
+        ignore,
+    })
+}
+
+/// A plane through `point` with `normal`, bounded by `half_extents = [a, b]` along
+/// `x_axis` and normal × x_axis when given.
+fn plane(obj: &Obj<'_>) -> Result<EnvShape, ScenarioError> {
+    let o = obj.o;
+    let he = match &o.half_extents {
+        None => None,
+        Some(h) if h.len() == 2 && h.iter().all(|x| x.is_finite() && *x > 0.0) => {
+            Some([h[0], h[1]])
+        }
+        Some(_) => {
+            return obj.err(
+                "half_extents",
+                "a plane takes 2 positive half extents [a, b]",
+            )
+        }
+    };
+    let p = Plane::new(
+        obj.need3(o.point, "point")?,
+        obj.need3(o.normal, "normal")?,
+        o.x_axis.map(v),
+        he,
+    );
+    match p {
+        Some(p) => Ok(EnvShape::Plane(p)),
+        None => obj.err("normal", "zero normal"),
+    }
+}
+
+/// A box of 3 `half_extents` at `center`.
+fn box_shape(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
+    let o = obj.o;
+    let he = match &o.half_extents {
+        Some(h) if h.len() == 3 && h.iter().all(|x| x.is_finite() && *x > 0.0) => {
+            Vector3::new(h[0], h[1], h[2])
+        }
+        _ => return obj.err("half_extents", "a box takes 3 positive half extents"),
+    };
+    Ok((
+        ConvexShape::Box { half_extents: he },
+        obj.need3(o.center, "center")?,
+    ))
+}
+
+/// A sphere of `radius` at `center`.
+fn sphere(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
+    let o = obj.o;
+    Ok((
+        ConvexShape::Sphere {
+            center: Vector3::zeros(),
+            radius: obj.positive(o.radius, "radius")?,
+        },
+        obj.need3(o.center, "center")?,
+    ))
+}
+
+/// A capsule of `radius` around the segment `a`–`b`, placed at `center` (default 0).
+fn capsule(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
+    let o = obj.o;
+    let c = o.center.map(v).unwrap_or_else(Vector3::zeros);
+    Ok((
+        ConvexShape::Capsule {
+            a: obj.need3(o.a, "a")?,
+            b: obj.need3(o.b, "b")?,
+            radius: obj.positive(o.radius, "radius")?,
+        },
+        c,
+    ))
+}
+
+/// The convex hull of `vertices` or of an STL `file`'s vertices, placed at `center`
+/// (default 0).
+fn mesh(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
+    let (ctx, o, f) = (obj.ctx, obj.o, &obj.f);
+    let pts: Vec<Vector3<f64>> = match (&o.vertices, &o.file) {
+        (Some(vs), None) => vs.iter().map(|p| v(*p)).collect(),
+        (None, Some(file)) => {
+            let path = ctx.resolve(file.get_ref());
+            let bytes = std::fs::read(&path).or_else(|e| {
+                ctx.err(
+                    file.span().start,
+                    format!("{f}.file"),
+                    format!("{}: {e}", path.display()),
+                )
+            })?;
+            postura_robot::read_stl_vertices(&bytes)
+                .or_else(|e| ctx.err(file.span().start, format!("{f}.file"), e))?
+        }
+        _ => {
+            return obj.err(
+                "vertices",
+                "a mesh takes `vertices` or an STL `file` (one of them)",
+            )
+        }
+    };
+    match ConvexShape::hull(&pts) {
+        Some(h) => Ok((h, o.center.map(v).unwrap_or_else(Vector3::zeros))),
+        None => obj.err("vertices", "degenerate point set (no 3-D convex hull)"),
+    }
+}
+
+/// The (robot, link) pairs of `ignore_links`: each name is looked up in every robot
+/// and must exist in at least one.
+fn ignored_links(
+    obj: &Obj<'_>,
+    robots: &[RobotSpec],
+) -> Result<Vec<(usize, usize)>, ScenarioError> {
+    let mut ignore = Vec::new();
+    for l in &obj.o.ignore_links {
+        let mut found = false;
+        for (ri, r) in robots.iter().enumerate() {
+            if let Ok(li) = r.model.link_index(l.get_ref()) {
+                ignore.push((ri, li));
+                found = true;
+            }
+        }
+        if !found {
+            return obj.ctx.err(
+                l.span().start,
+                format!("{}.ignore_links", obj.f),
+                format!("no robot has a link '{}'", l.get_ref()),
+            );
+        }
+    }
+    Ok(ignore)
+}

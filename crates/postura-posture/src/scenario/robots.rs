@@ -1,0 +1,168 @@
+//! `[[robot]]`: the robot model (URDF, SRDF, base kind, gravity), its initial
+//! configuration and its torque and self-collision constraints.
+
+use super::toml_types::RobotToml;
+use super::{quat, Ctx, ScenarioError};
+use crate::problem::RobotSpec;
+use nalgebra::Vector3;
+use postura_robot::{load_robot, Model, RootKind};
+use std::path::Path;
+use std::sync::Arc;
+
+/// The robot of table `i`; `robots` are the ones read before it (names are unique).
+pub(super) fn parse_robot(
+    ctx: &Ctx<'_>,
+    i: usize,
+    r: &RobotToml,
+    gravity: Vector3<f64>,
+    robots: &[RobotSpec],
+) -> Result<RobotSpec, ScenarioError> {
+    let f = format!("robot[{i}] '{}'", r.name.get_ref());
+    let model = load_model(ctx, &f, r, gravity)?;
+    if robots.iter().any(|x| &x.name == r.name.get_ref()) {
+        return ctx.err(
+            r.name.span().start,
+            format!("{f}.name"),
+            "duplicate robot name",
+        );
+    }
+    let initial = initial_configuration(ctx, &f, r, &model)?;
+    if let Some(eps) = r.self_collision {
+        if !eps.is_finite() {
+            return ctx.err(
+                r.name.span().start,
+                format!("{f}.self_collision"),
+                "threshold must be finite",
+            );
+        }
+    }
+    Ok(RobotSpec {
+        name: r.name.get_ref().clone(),
+        source: r.urdf.get_ref().clone(),
+        model,
+        initial,
+        initial_base_given: r.initial_base.is_some(),
+        torque_limits: r.torque_limits,
+        self_collision: r.self_collision,
+        self_collision_activation: r.self_collision_activation,
+        collision: None,
+    })
+}
+
+/// The model from `urdf` (a `builtin:` name or a path) and `srdf`, with a free-flyer or
+/// fixed base and the scenario's gravity (`f` names the table in errors).
+fn load_model(
+    ctx: &Ctx<'_>,
+    f: &str,
+    r: &RobotToml,
+    gravity: Vector3<f64>,
+) -> Result<Arc<Model>, ScenarioError> {
+    let root = if r.fixed_base {
+        RootKind::Fixed
+    } else {
+        RootKind::FreeFlyer
+    };
+    let spec_str = r.urdf.get_ref();
+    let urdf_path = if spec_str.starts_with("builtin:") {
+        spec_str.clone()
+    } else {
+        ctx.resolve(spec_str).to_string_lossy().into_owned()
+    };
+    let srdf = r.srdf.as_ref().map(|s| ctx.resolve(s.get_ref()));
+    if let (Some(s), Some(sp)) = (&srdf, &r.srdf) {
+        if !s.is_file() {
+            return ctx.err(
+                sp.span().start,
+                format!("{f}.srdf"),
+                format!("file not found: {}", s.display()),
+            );
+        }
+    }
+    if !spec_str.starts_with("builtin:") && !Path::new(&urdf_path).is_file() {
+        return ctx.err(
+            r.urdf.span().start,
+            format!("{f}.urdf"),
+            format!(
+                "file not found: {urdf_path} (robots root: {})",
+                ctx.robots_root
+                    .as_ref()
+                    .map_or("none".into(), |p| p.display().to_string())
+            ),
+        );
+    }
+    let model = load_robot(&urdf_path, srdf.as_deref(), root).and_then(|m| {
+        if gravity != m.gravity() {
+            m.with_gravity(gravity)
+        } else {
+            Ok(m)
+        }
+    });
+    match model {
+        Ok(m) => Ok(Arc::new(m)),
+        Err(e) => ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
+    }
+}
+
+/// The initial configuration: `initial_posture` (default `half_sitting` when the SRDF
+/// has it, else the neutral configuration), then `initial_base` for a free flyer, then
+/// `initial_joints`.
+fn initial_configuration(
+    ctx: &Ctx<'_>,
+    f: &str,
+    r: &RobotToml,
+    model: &Model,
+) -> Result<Vec<f64>, ScenarioError> {
+    let mut initial = match &r.initial_posture {
+        Some(p) => match model.reference_posture(p.get_ref()) {
+            Some(x) => x.to_vec(),
+            None => {
+                let names: Vec<&str> = model.reference_postures().map(|(n, _)| n).collect();
+                return ctx.err(
+                    p.span().start,
+                    format!("{f}.initial_posture"),
+                    format!("unknown posture '{}' (available: {:?})", p.get_ref(), names),
+                );
+            }
+        },
+        None => model
+            .reference_posture("half_sitting")
+            .map(<[f64]>::to_vec)
+            .unwrap_or_else(|| model.neutral_configuration()),
+    };
+    if let Some(b) = &r.initial_base {
+        if model.is_free_flyer() {
+            let Some(rot) = quat(b.rotation_wxyz) else {
+                return ctx.err(
+                    r.name.span().start,
+                    format!("{f}.initial_base.rotation_wxyz"),
+                    "zero or non-finite quaternion",
+                );
+            };
+            initial[..3].copy_from_slice(&b.translation);
+            initial[3..12].copy_from_slice(rot.as_slice());
+        }
+    }
+    if let Some(js) = &r.initial_joints {
+        let off = model.base_repr();
+        for (name, val) in js.get_ref() {
+            match model.joint_index(name) {
+                Ok(j) if val.is_finite() => initial[off + j] = *val,
+                Ok(_) => {
+                    return ctx.err(
+                        js.span().start,
+                        format!("{f}.initial_joints.{name}"),
+                        "must be finite",
+                    )
+                }
+                Err(_) => {
+                    return ctx.err(
+                        js.span().start,
+                        format!("{f}.initial_joints.{name}"),
+                        "no such joint in the robot",
+                    )
+                }
+            }
+        }
+    }
+    Ok(initial)
+}

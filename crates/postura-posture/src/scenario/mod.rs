@@ -1,66 +1,10 @@
 //! TOML scenario files: robots, environment, contacts, tasks, costs and solver settings,
 //! turned into a [`PostureSpec`]. Every error names the file, the line and the field.
 //!
-//! Format (all sections optional except one `[[robot]]`; lengths in m, angles in rad,
-//! quaternions (w, x, y, z)):
-//!
-//! ```toml
-//! gravity = [0, 0, -9.81]
-//!
-//! [solver]                         # SqpSettings overrides (defaults: PostureSettings::solver_defaults)
-//! max_iterations = 300
-//! hessian_update = "bfgs-self-scaled"   # "bfgs" | "bfgs-self-scaled" | "sr1"
-//! # also: max_restoration_iterations, primal_tolerance, dual_tolerance, rho_initial,
-//! # rho_max, hessian_mode, restoration_hessian_update, restoration_hessian_mode,
-//! # soc_in_main_phase, initial_hessian_scale, resume_restoration, cautious_growth,
-//! # regularize_bfgs (the μ_min floor on BFGS approximations; default true),
-//! # elastic_regularization (of the QP's infeasibility diagnosis), mu_min,
-//! # restoration_mu_min (Bunch–Kaufman regularization floors, main phase / restoration)
-//!
-//! [[solver.fallback]]              # tried in turn, from the same start, when a solve fails;
-//! rho_initial = 1000               # each starts from [solver] and overrides the same keys.
-//! rho_max = 1000                   # Absent: this one retry (PostureSettings::wide_trust_region_retry);
-//!                                  # `fallback = []` in [solver] solves once.
-//!
-//! [[robot]]
-//! name = "humanoid"
-//! urdf = "builtin:humanoid"        # or a path relative to the robots root
-//! srdf = "talos_data/srdf/talos.srdf"   # optional
-//! fixed_base = false
-//! initial_posture = "half_sitting" # SRDF group state (default: half_sitting if any)
-//! initial_base = { translation = [0, 0, 0.9], rotation_wxyz = [1, 0, 0, 0] }
-//! initial_joints = { knee_joint = 0.3 }
-//! torque_limits = true
-//! self_collision = 0.005           # threshold ε (m); omit for none
-//! self_collision_activation = 0.2  # optional: only pairs closer than this initially
-//!
-//! [[object]]
-//! name = "ground"
-//! type = "plane"                   # plane | box | sphere | capsule | mesh
-//! point = [0, 0, 0]
-//! normal = [0, 0, 1]
-//! x_axis = [1, 0, 0]               # optional; half_extents = [a, b] bounds the plane
-//! collision = 0.005                # threshold ε; omit for no collision constraint
-//! ignore_links = ["left_foot"]
-//!
-//! [[contact]]
-//! name = "left_foot"
-//! link = "left_sole"
-//! type = "planar"                  # planar | point | fixed
-//! surface = "ground"
-//! sole = [0.1, 0.05]               # rectangle half extents (or corners = [[x, y], ...])
-//! friction = 0.7                   # 0: frictionless
-//! cone = "pyramid"                 # pyramid | exact; faces = 4
-//!
-//! [[task]]
-//! type = "com"                     # position | orientation | com | gaze
-//! lower = [-0.05, -0.05, -inf]
-//! upper = [0.05, 0.05, inf]
-//!
-//! [[cost]]
-//! type = "posture"                 # posture | forces | torques | desired_force
-//! weight = 1.0
-//! ```
+//! The format — every section and key with its type, unit, default and meaning, and
+//! complete examples — is documented in `docs/scenario.md`; the test
+//! `tests/scenario_reference.rs` checks that it and this reader accept the same keys.
+//! One submodule reads each section; `toml_types` holds their serde tables.
 
 mod contacts;
 mod costs;

@@ -5,7 +5,7 @@
 use super::build::*;
 use super::problem::*;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
-use postura_sqp::{SolveResult, Status};
+use postura_sqp::{KktResiduals, SolveResult, Status};
 
 /// The wrench of a contact at the solution (world, exerted on the robot).
 #[derive(Debug, Clone)]
@@ -68,6 +68,10 @@ pub struct PostureSolution {
     pub contacts: Vec<ContactWrench>,
     /// Largest constraint violation.
     pub max_constraint_violation: f64,
+    /// Unscaled KKT residuals (16) at the returned point: stationarity, complementarity
+    /// and the largest multiplier (`status` says whether (16) held only because the
+    /// multipliers are huge).
+    pub kkt: KktResiduals,
     /// Final cost.
     pub cost: f64,
     /// Name of the most violated constraint block when not converged.
@@ -207,6 +211,7 @@ impl PostureProblem {
             robots,
             contacts,
             max_constraint_violation: r.max_violation,
+            kkt: r.kkt,
             cost: r.cost,
             worst_constraint: worst,
             failed_attempts: r.failed_attempts.clone(),
@@ -273,6 +278,9 @@ impl PostureSolution {
             "robots": robots,
             "contacts": contacts,
             "max_constraint_violation": finite(self.max_constraint_violation),
+            "stationarity": finite(self.kkt.stationarity),
+            "complementarity": finite(self.kkt.complementarity),
+            "max_multiplier": finite(self.kkt.max_multiplier),
             "cost": finite(self.cost),
         })
     }

@@ -60,9 +60,17 @@ impl Status {
             Self::BadProblem => "bad_problem",
         }
     }
-    /// True for [`Status::Converged`] only ([`Status::ConvergedLargeMultipliers`] is not a
-    /// certified KKT point).
+    /// True when the solver stopped at a point that meets the scaled KKT test (16):
+    /// [`Status::Converged`] and [`Status::ConvergedLargeMultipliers`]. The two are told
+    /// apart by [`Status::is_certified`] and by their names in every file.
     pub fn is_converged(&self) -> bool {
+        matches!(self, Self::Converged | Self::ConvergedLargeMultipliers)
+    }
+
+    /// True for [`Status::Converged`] only: (16) holds with multipliers below
+    /// [`crate::SqpSettings::large_multiplier`], so the point is a certified KKT point and
+    /// not only a feasible one.
+    pub fn is_certified(&self) -> bool {
         matches!(self, Self::Converged)
     }
 }

@@ -243,7 +243,8 @@ fn huge_multipliers_are_not_reported_as_converged() {
         solver.kkt_test(&kkt),
         Some(Status::ConvergedLargeMultipliers)
     );
-    assert!(!Status::ConvergedLargeMultipliers.is_converged());
+    assert!(!Status::ConvergedLargeMultipliers.is_certified());
+    assert!(Status::ConvergedLargeMultipliers.is_converged());
     // The same residual with a modest multiplier is simply not converged.
     solver.ws.lambda_qp[0] = -1e3;
     let kkt = solver.kkt(&p);

@@ -129,13 +129,13 @@ fn srdf_for_another_robot_is_an_error_and_unknown_names_are_warnings() {
     assert!(msg.contains("names no link and no joint"), "{msg}");
     let partial = r#"<robot name="humanoid">
         <disable_collisions link1="left_sole" link2="ghost_link"/>
-        <group_state name="s" group="g"><joint name="left_knee" value="0.3"/><joint name="ghost_joint" value="0"/></group_state></robot>"#;
+        <group_state name="s" group="g"><joint name="left_knee_joint" value="0.3"/><joint name="ghost_joint" value="0"/></group_state></robot>"#;
     let m = load_srdf(partial).unwrap();
     let w = m.warnings().join("\n");
     assert!(w.contains("ghost_link") && w.contains("ghost_joint"), "{w}");
     let beyond = partial.replace(r#"value="0.3""#, r#"value="30""#);
     let msg = err_text(load_srdf(&beyond));
-    assert!(msg.contains("left_knee") && msg.contains("limits"), "{msg}");
+    assert!(msg.contains("left_knee_joint") && msg.contains("limits"), "{msg}");
     let msg = err_text(load_srdf("<robot><group_state name=\"s\">\n<joint/></group_state></robot>"));
     assert!(msg.contains("line 2"), "{msg}");
 }
@@ -151,7 +151,7 @@ fn builtin_robots_honour_the_srdf_and_unknown_names_list_the_known_ones() {
     let srdf = dir.join("h.srdf");
     std::fs::write(
         &srdf,
-        r#"<robot name="humanoid"><group_state name="mine" group="g"><joint name="left_knee" value="0.2"/></group_state></robot>"#,
+        r#"<robot name="humanoid"><group_state name="mine" group="g"><joint name="left_knee_joint" value="0.2"/></group_state></robot>"#,
     )
     .unwrap();
     let m = load_robot_with("builtin:humanoid", Some(&srdf), &LoadOptions::default()).unwrap();
@@ -164,7 +164,7 @@ fn builtin_robots_honour_the_srdf_and_unknown_names_list_the_known_ones() {
 #[test]
 fn statics_json_rejects_nonsense() {
     let m = humanoid::model(RootKind::FreeFlyer).unwrap();
-    let err = PostureFile::from_json(r#"{"joint": {"left_knee": 0.1}}"#).unwrap_err();
+    let err = PostureFile::from_json(r#"{"joint": {"left_knee_joint": 0.1}}"#).unwrap_err();
     assert!(err.to_string().contains("unknown field `joint`"), "{err}");
     let err = wrenches_from_json(r#"[{"link": "left_sole", "point_world": [0,0,0], "force_world": [0,0,1], "torque": [0,0,0]}]"#).unwrap_err();
     assert!(err.to_string().contains("unknown field `torque`"), "{err}");
@@ -181,7 +181,7 @@ fn statics_json_rejects_nonsense() {
     .unwrap();
     let err = evaluate_statics(&m, &p, &w).unwrap_err();
     assert!(err.to_string().contains("overflow"), "{err}");
-    let outside = PostureFile::from_json(r#"{"joints": {"left_knee": 30}}"#).unwrap();
+    let outside = PostureFile::from_json(r#"{"joints": {"left_knee_joint": 30}}"#).unwrap();
     let report = evaluate_statics(&m, &outside, &[]).unwrap();
     assert!(report.warnings[0].contains("outside its limits"), "{:?}", report.warnings);
 }

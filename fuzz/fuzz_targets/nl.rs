@@ -9,7 +9,9 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let n = model.header.n_vars;
-    let x: Vec<f64> = (0..n).map(|i| model.x0.get(i).copied().unwrap_or(0.0)).collect();
+    let x: Vec<f64> = (0..n)
+        .map(|i| model.x0.get(i).copied().unwrap_or(0.0))
+        .collect();
     let mut e = Evaluator::new(&model);
     e.forward(&x);
     for k in 0..model.header.n_objs {

@@ -346,9 +346,7 @@ impl<'a> Parser<'a> {
         for (what, n, line) in claims {
             if n > len {
                 return Err(NlError::Malformed {
-                    message: format!(
-                        "{n} {what} is too large: the file has only {len} bytes"
-                    ),
+                    message: format!("{n} {what} is too large: the file has only {len} bytes"),
                     at: Location::Line(line),
                 });
             }

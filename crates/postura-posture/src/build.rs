@@ -667,11 +667,15 @@ impl PostureSpec {
         // The solver's storage is dense: a problem beyond the memory budget is refused
         // here, with its sizes and the memory it would need, instead of exhausting memory.
         let n = postura_manifold::Manifold::tangent_size(problem.manifold());
-        postura_sqp::check_memory(n, problem.constraint_rows(), postura_sqp::DEFAULT_MEMORY_BUDGET)
-            .map_err(|e| PostureError::Invalid {
-                item: "problem".into(),
-                message: e.to_string(),
-            })?;
+        postura_sqp::check_memory(
+            n,
+            problem.constraint_rows(),
+            postura_sqp::DEFAULT_MEMORY_BUDGET,
+        )
+        .map_err(|e| PostureError::Invalid {
+            item: "problem".into(),
+            message: e.to_string(),
+        })?;
         Ok(PostureProblem {
             spec,
             problem,

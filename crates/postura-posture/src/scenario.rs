@@ -470,7 +470,11 @@ pub fn parse_scenario(
                 ),
             );
         }
-        let meshes = match r.collision_meshes.as_ref().map(|m| (m, m.get_ref().as_str())) {
+        let meshes = match r
+            .collision_meshes
+            .as_ref()
+            .map(|m| (m, m.get_ref().as_str()))
+        {
             None | Some((_, "require")) => CollisionMeshes::Require,
             Some((_, "skip")) => CollisionMeshes::Skip,
             Some((m, other)) => {
@@ -542,7 +546,7 @@ pub fn parse_scenario(
             let off = model.base_repr();
             for (name, val) in js.get_ref() {
                 match model.joint_index(name) {
-                    Ok(j) if !val.is_finite() => {
+                    Ok(_) if !val.is_finite() => {
                         return ctx.err(
                             js.span().start,
                             format!("{f}.initial_joints.{name}"),

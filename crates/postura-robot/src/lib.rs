@@ -50,8 +50,8 @@ pub use collision::{
 pub use error::RobotError;
 pub use kinematics::Data;
 pub use model::{
-    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
-    LoadOptions, Model, RootKind,
+    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind,
+    LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};
@@ -95,7 +95,10 @@ pub fn load_robot_with(
             }
             _ => Err(RobotError::UnknownBuiltin {
                 name: name.to_string(),
-                known: BUILTIN_ROBOTS.iter().map(|n| format!("builtin:{n}")).collect(),
+                known: BUILTIN_ROBOTS
+                    .iter()
+                    .map(|n| format!("builtin:{n}"))
+                    .collect(),
             }),
         };
     }

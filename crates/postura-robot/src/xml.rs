@@ -143,13 +143,13 @@ pub(crate) fn check_nesting(tags: &[Tag<'_>]) -> Result<(), String> {
         if t.closing {
             match open.pop() {
                 Some(n) if n == t.name => {}
-                Some(n) => {
+                Some(n) => return Err(format!("line {}: </{}> closes <{n}>", t.line, t.name)),
+                None => {
                     return Err(format!(
-                        "line {}: </{}> closes <{n}>",
+                        "line {}: </{}> without a start tag",
                         t.line, t.name
                     ))
                 }
-                None => return Err(format!("line {}: </{}> without a start tag", t.line, t.name)),
             }
         } else if !t.self_closing {
             open.push(t.name);

@@ -50,9 +50,15 @@ fn deep_nesting_is_an_error_not_a_stack_overflow() {
 fn urdf_values_outside_the_specification_are_errors_naming_the_element() {
     let ok = urdf("", REVOLUTE);
     load(&ok).unwrap();
-    let no_limit = ok.replace(r#"<limit lower="-1" upper="1" effort="1" velocity="1"/>"#, "");
+    let no_limit = ok.replace(
+        r#"<limit lower="-1" upper="1" effort="1" velocity="1"/>"#,
+        "",
+    );
     let msg = err_text(load(&no_limit));
-    assert!(msg.contains("joint `j1`") && msg.contains("no <limit>"), "{msg}");
+    assert!(
+        msg.contains("joint `j1`") && msg.contains("no <limit>"),
+        "{msg}"
+    );
     let prismatic = no_limit.replace("revolute", "prismatic");
     assert!(err_text(load(&prismatic)).contains("no <limit>"));
     // A continuous joint needs no limit.
@@ -88,7 +94,8 @@ fn unusable_collision_meshes_are_errors_naming_link_and_path() {
         ("package://nopkg/m.stl", "not found"),
     ];
     for (uri, phrase) in cases {
-        let geom = format!(r#"<collision><geometry><mesh filename="{uri}"/></geometry></collision>"#);
+        let geom =
+            format!(r#"<collision><geometry><mesh filename="{uri}"/></geometry></collision>"#);
         let text = urdf(&geom, REVOLUTE);
         let opts = LoadOptions {
             mesh_root: Some(dir.clone()),
@@ -135,18 +142,30 @@ fn srdf_for_another_robot_is_an_error_and_unknown_names_are_warnings() {
     assert!(w.contains("ghost_link") && w.contains("ghost_joint"), "{w}");
     let beyond = partial.replace(r#"value="0.3""#, r#"value="30""#);
     let msg = err_text(load_srdf(&beyond));
-    assert!(msg.contains("left_knee_joint") && msg.contains("limits"), "{msg}");
-    let msg = err_text(load_srdf("<robot><group_state name=\"s\">\n<joint/></group_state></robot>"));
+    assert!(
+        msg.contains("left_knee_joint") && msg.contains("limits"),
+        "{msg}"
+    );
+    let msg = err_text(load_srdf(
+        "<robot><group_state name=\"s\">\n<joint/></group_state></robot>",
+    ));
     assert!(msg.contains("line 2"), "{msg}");
 }
 
 #[test]
 fn builtin_robots_honour_the_srdf_and_unknown_names_list_the_known_ones() {
     let missing = std::path::Path::new("/nonexistent/x.srdf");
-    let msg = err_text(load_robot("builtin:humanoid", Some(missing), RootKind::FreeFlyer));
+    let msg = err_text(load_robot(
+        "builtin:humanoid",
+        Some(missing),
+        RootKind::FreeFlyer,
+    ));
     assert!(msg.contains("/nonexistent/x.srdf"), "{msg}");
     let msg = err_text(load_robot("builtin:robotnik", None, RootKind::FreeFlyer));
-    assert!(msg.contains("unknown built-in robot") && msg.contains("builtin:humanoid"), "{msg}");
+    assert!(
+        msg.contains("unknown built-in robot") && msg.contains("builtin:humanoid"),
+        "{msg}"
+    );
     let dir = scratch("srdf");
     let srdf = dir.join("h.srdf");
     std::fs::write(
@@ -183,5 +202,9 @@ fn statics_json_rejects_nonsense() {
     assert!(err.to_string().contains("overflow"), "{err}");
     let outside = PostureFile::from_json(r#"{"joints": {"left_knee_joint": 30}}"#).unwrap();
     let report = evaluate_statics(&m, &outside, &[]).unwrap();
-    assert!(report.warnings[0].contains("outside its limits"), "{:?}", report.warnings);
+    assert!(
+        report.warnings[0].contains("outside its limits"),
+        "{:?}",
+        report.warnings
+    );
 }

@@ -94,7 +94,10 @@ mod tests {
     fn too_large_names_sizes_and_memory() {
         let e = check_memory(5000, 5000, 1 << 30).unwrap_err();
         let s = e.to_string();
-        assert!(s.contains("5000 variables") && s.contains("5000 constraint rows"), "{s}");
+        assert!(
+            s.contains("5000 variables") && s.contains("5000 constraint rows"),
+            "{s}"
+        );
         assert!(s.contains("2.2 GiB") && s.contains("1.0 GiB"), "{s}");
         assert!(check_memory(100, 100, DEFAULT_MEMORY_BUDGET).is_ok());
     }

@@ -31,50 +31,162 @@ const fn case(args: &'static str, code: i32, phrase: &'static str) -> Case {
 /// Every class of bad input, at least one file per reader.
 const CASES: &[Case] = &[
     // Scenario TOML.
-    case("solve {c}/scenario_negative_margin.toml --out {out}", 2, "margin must be finite and >= 0"),
-    case("solve {c}/scenario_negative_activation.toml --out {out}", 2, "activation distance must be >= 0"),
-    case("solve {c}/scenario_initial_joints_outside.toml --out {out}", 2, "outside the joint limits"),
-    case("solve {c}/scenario_degenerate_polygon.toml --out {out}", 2, "degenerate support polygon"),
-    case("solve {c}/scenario_nonfinite_target.toml --out {out}", 2, "scenario_nonfinite_target.toml:20"),
-    case("solve {c}/scenario_radius_on_plane.toml --out {out}", 2, "radius: does not apply to a plane"),
-    case("solve {c}/scenario_faces_too_many.toml --out {out}", 2, "too large"),
-    case("solve {c}/scenario_collision_meshes_value.toml --out {out}", 2, "unknown value 'maybe'"),
-    case("solve {c}/scenario_unknown_builtin.toml --out {out}", 2, "builtin:humanoid"),
-    case("solve {c}/scenario_srdf_missing.toml --out {out}", 2, "no_such_file.srdf"),
+    case(
+        "solve {c}/scenario_negative_margin.toml --out {out}",
+        2,
+        "margin must be finite and >= 0",
+    ),
+    case(
+        "solve {c}/scenario_negative_activation.toml --out {out}",
+        2,
+        "activation distance must be >= 0",
+    ),
+    case(
+        "solve {c}/scenario_initial_joints_outside.toml --out {out}",
+        2,
+        "outside the joint limits",
+    ),
+    case(
+        "solve {c}/scenario_degenerate_polygon.toml --out {out}",
+        2,
+        "degenerate support polygon",
+    ),
+    case(
+        "solve {c}/scenario_nonfinite_target.toml --out {out}",
+        2,
+        "scenario_nonfinite_target.toml:20",
+    ),
+    case(
+        "solve {c}/scenario_radius_on_plane.toml --out {out}",
+        2,
+        "radius: does not apply to a plane",
+    ),
+    case(
+        "solve {c}/scenario_faces_too_many.toml --out {out}",
+        2,
+        "too large",
+    ),
+    case(
+        "solve {c}/scenario_collision_meshes_value.toml --out {out}",
+        2,
+        "unknown value 'maybe'",
+    ),
+    case(
+        "solve {c}/scenario_unknown_builtin.toml --out {out}",
+        2,
+        "builtin:humanoid",
+    ),
+    case(
+        "solve {c}/scenario_srdf_missing.toml --out {out}",
+        2,
+        "no_such_file.srdf",
+    ),
     case("solve {c} --out {out}", 2, "is a directory"),
-    case("solve {t}/copy.toml --out {t}/copy.toml", 2, "refusing to overwrite"),
+    case(
+        "solve {t}/copy.toml --out {t}/copy.toml",
+        2,
+        "refusing to overwrite",
+    ),
     // Collision meshes that cannot be used (URDF meshes and STL files).
-    case("solve {c}/scenario_mesh_missing.toml --robots {c} --out {out}", 2, "link `b`"),
-    case("solve {c}/scenario_mesh_dae.toml --robots {c} --out {out}", 2, "COLLADA"),
-    case("solve {c}/scenario_stl_corrupt.toml --out {out}", 2, "corrupt.stl"),
+    case(
+        "solve {c}/scenario_mesh_missing.toml --robots {c} --out {out}",
+        2,
+        "link `b`",
+    ),
+    case(
+        "solve {c}/scenario_mesh_dae.toml --robots {c} --out {out}",
+        2,
+        "COLLADA",
+    ),
+    case(
+        "solve {c}/scenario_stl_corrupt.toml --out {out}",
+        2,
+        "corrupt.stl",
+    ),
     // URDF.
     case("robot info {c}/urdf_no_limit.urdf", 2, "no <limit>"),
-    case("robot info {c}/urdf_negative_effort.urdf", 2, "<limit effort> of joint `j1`"),
-    case("robot info {c}/urdf_negative_inertia.urdf", 2, "<inertia> of link `a`"),
+    case(
+        "robot info {c}/urdf_negative_effort.urdf",
+        2,
+        "<limit effort> of joint `j1`",
+    ),
+    case(
+        "robot info {c}/urdf_negative_inertia.urdf",
+        2,
+        "<inertia> of link `a`",
+    ),
     case("robot info {t}/deep.urdf", 2, "nested deeper"),
     case("robot info {c}", 2, "is a directory"),
     case("robot info builtin:robotnik", 2, "unknown built-in robot"),
     // SRDF.
-    case("robot info builtin:humanoid --srdf {c}/srdf_other_robot.srdf", 2, "names no link and no joint"),
-    case("robot info builtin:humanoid --srdf {c}/srdf_out_of_limits.srdf", 2, "left_knee"),
-    case("robot info builtin:humanoid --srdf {c}/no_such.srdf", 2, "no_such.srdf"),
+    case(
+        "robot info builtin:humanoid --srdf {c}/srdf_other_robot.srdf",
+        2,
+        "names no link and no joint",
+    ),
+    case(
+        "robot info builtin:humanoid --srdf {c}/srdf_out_of_limits.srdf",
+        2,
+        "left_knee",
+    ),
+    case(
+        "robot info builtin:humanoid --srdf {c}/no_such.srdf",
+        2,
+        "no_such.srdf",
+    ),
     // Posture and wrench JSON.
-    case("robot statics builtin:humanoid --posture {c}/posture_unknown_field.json", 2, "unknown field `joint`"),
-    case("robot statics builtin:humanoid --posture {c}/posture_huge_quaternion.json", 2, "unit quaternion"),
-    case("robot statics builtin:humanoid --wrenches {c}/wrench_overflow.json", 2, "overflow"),
-    case("robot statics builtin:humanoid --wrenches {c}/wrench_unknown_field.json", 2, "unknown field `couple`"),
+    case(
+        "robot statics builtin:humanoid --posture {c}/posture_unknown_field.json",
+        2,
+        "unknown field `joint`",
+    ),
+    case(
+        "robot statics builtin:humanoid --posture {c}/posture_huge_quaternion.json",
+        2,
+        "unit quaternion",
+    ),
+    case(
+        "robot statics builtin:humanoid --wrenches {c}/wrench_overflow.json",
+        2,
+        "overflow",
+    ),
+    case(
+        "robot statics builtin:humanoid --wrenches {c}/wrench_unknown_field.json",
+        2,
+        "unknown field `couple`",
+    ),
     // Benchmark JSON.
-    case("bench cubes --instances {c}/cubes_empty.json", 2, "empty instance list"),
-    case("bench cubes --instances {c}/cubes_unknown_key.json", 2, "unknown field `instancez`"),
-    case("bench qp --instances {c}/qp_unknown_key.json", 2, "unknown field `extra`"),
+    case(
+        "bench cubes --instances {c}/cubes_empty.json",
+        2,
+        "empty instance list",
+    ),
+    case(
+        "bench cubes --instances {c}/cubes_unknown_key.json",
+        2,
+        "unknown field `instancez`",
+    ),
+    case(
+        "bench qp --instances {c}/qp_unknown_key.json",
+        2,
+        "unknown field `extra`",
+    ),
     // .nl.
     case("nl {c}/nl_header_too_large.nl", 2, "too large"),
     case("nl {t}/dense.nl", 2, "too large for dense storage"),
     // Command-line values.
-    case("solve --max-iterations -1 --out {out}", 2, "invalid value '-1'"),
+    case(
+        "solve --max-iterations -1 --out {out}",
+        2,
+        "invalid value '-1'",
+    ),
     case("bench postures --friction nan", 2, "invalid value 'nan'"),
     // A failed solve: exit 1 (the result file is written).
-    case("solve {root}/examples/infeasible_two_walls.toml", 1, "status"),
+    case(
+        "solve {root}/examples/infeasible_two_walls.toml",
+        1,
+        "status",
+    ),
 ];
 
 /// Inputs too large to keep in the repository, and a scenario copy to overwrite.
@@ -205,7 +317,8 @@ fn ampl_form_after_the_nl_subcommand_is_a_subcommand() {
         .arg("-AMPL")
         .output()
         .unwrap();
-    let text = String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
+    let text =
+        String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
     assert!(!text.contains("missing value"), "{text}");
     assert!(t.join("hs071.sol").exists(), "{text}");
     let _ = std::fs::remove_dir_all(&t);

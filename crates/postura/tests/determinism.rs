@@ -27,14 +27,15 @@ fn every_example_solves_the_same_twice() {
     for ex in &examples {
         let text = std::fs::read_to_string(ex).unwrap();
         let needs_shared = text.contains(".urdf");
-        if needs_shared
-            && postura_robot::shared_data_for_tests("robots").is_none()
-        {
+        if needs_shared && postura_robot::shared_data_for_tests("robots").is_none() {
             continue;
         }
         let mut results = Vec::new();
         for k in 0..2 {
-            let out = tmp.join(format!("{}-{k}.json", ex.file_stem().unwrap().to_string_lossy()));
+            let out = tmp.join(format!(
+                "{}-{k}.json",
+                ex.file_stem().unwrap().to_string_lossy()
+            ));
             let o = Command::new(env!("CARGO_BIN_EXE_postura"))
                 .arg("solve")
                 .arg(ex)

@@ -92,10 +92,8 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
             }
             let text = humanoid::urdf();
             match output {
-                Some(p) => {
-                    super::write_atomic(&p, &text)
-                        .with_context(|| format!("writing {}", p.display()))?
-                }
+                Some(p) => super::write_atomic(&p, &text)
+                    .with_context(|| format!("writing {}", p.display()))?,
                 None => print!("{text}"),
             }
             if let Some(p) = srdf {

@@ -60,12 +60,18 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(out) = &args.out {
         if out.is_dir() {
-            return bad_input(format!("--out {} is a directory, not a file", out.display()));
+            return bad_input(format!(
+                "--out {} is a directory, not a file",
+                out.display()
+            ));
         }
     }
     if let Some(scn) = &args.scenario {
         if scn.is_dir() {
-            return bad_input(format!("{} is a directory, not a scenario file", scn.display()));
+            return bad_input(format!(
+                "{} is a directory, not a scenario file",
+                scn.display()
+            ));
         }
     }
     let opts = ScenarioOptions::resolve(args.robots.clone());

@@ -4,7 +4,7 @@
 //! `.nl`), takes options from the `postura_options` environment variable and then from
 //! the command line, solves, writes `STUB.sol` and prints a one-line result message.
 //! The exit code is 0 whenever a `.sol` file was written (the solve result is in it);
-//! it is nonzero when the model could not be read or is of a kind this solver refuses
+//! it is 2 (bad input) when the model could not be read or is of a kind this solver refuses
 //! (integer variables, unsupported operators), when an option is bad, or on I/O errors.
 use postura_nl::{read_nl_file, solve_model, stub_paths, NlError, NlOptions, OPTION_HELP};
 use std::process::ExitCode;
@@ -63,8 +63,9 @@ pub fn run_ampl(argv: &[String]) -> ExitCode {
     match solve_stub(stub, &options) {
         Ok(code) => code,
         Err(e) => {
+            // A model that cannot be read or set up, or a bad option: bad input.
             eprintln!("{SOLVER}: {e}");
-            ExitCode::FAILURE
+            ExitCode::from(2)
         }
     }
 }

@@ -35,9 +35,8 @@
 //! assert!((result.x[1] - 0.6).abs() < 1e-6 && (result.x[2] - 0.8).abs() < 1e-6);
 //! ```
 
-// Dense numerical kernels read best with explicit indices, and the solver's internal
-// steps pass many buffers explicitly rather than through ad-hoc structs.
-#![allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+// Dense numerical kernels read best with explicit indices.
+#![allow(clippy::needless_range_loop)]
 
 mod bunch_kaufman;
 mod check;
@@ -46,6 +45,7 @@ mod fallback;
 mod filter;
 mod hessian;
 mod linear;
+pub mod memory;
 mod problem;
 mod result;
 mod settings;
@@ -57,6 +57,7 @@ pub use error::ProblemError;
 pub use fallback::{FallbackSolver, NoSettings};
 pub use filter::Filter;
 pub use linear::LinearFunction;
+pub use memory::{check_memory, TooLarge, DEFAULT_MEMORY_BUDGET};
 pub use problem::{
     zero_jacobian, Args, Function, FunctionId, JacobianSpace, OwnedArgs, Problem, ProblemBuilder,
     Variable, VariableId,

@@ -24,6 +24,25 @@ impl Cnt<'_> {
     }
 }
 
+/// Largest number of faces of a linearized friction cone: each face is one constraint
+/// row per contact point, and the solver's storage is dense.
+pub const MAX_PYRAMID_FACES: usize = 64;
+
+/// True when the points (contact-frame corners) span a non-zero area.
+fn spans_area(p: &[Vector3<f64>]) -> bool {
+    let Some(first) = p.first() else {
+        return false;
+    };
+    let scale = p.iter().map(|q| (q - first).norm()).fold(0.0, f64::max);
+    if scale == 0.0 {
+        return false;
+    }
+    p.iter().any(|a| {
+        p.iter()
+            .any(|b| (a - first).cross(&(b - first)).norm() > 1e-9 * scale * scale)
+    })
+}
+
 /// What a contact type makes of its table.
 type Parts = (ContactGeometry, WrenchModel, Support);
 
@@ -126,8 +145,11 @@ fn corners(cn: &Cnt<'_>) -> Result<Option<Vec<Vector3<f64>>>, ScenarioError> {
                     if p.len() == 3 { p[2] } else { 0.0 },
                 ));
             }
-            if out.is_empty() {
-                return cn.err("corners", "at least one corner");
+            if !spans_area(&out) {
+                return cn.err(
+                    "corners",
+                    "degenerate support polygon: give at least 3 corners that are not on one line",
+                );
             }
             Ok(Some(out))
         }
@@ -164,6 +186,14 @@ fn friction(cn: &Cnt<'_>) -> Result<Option<(f64, ConeModel)>, ScenarioError> {
     if let ConeModel::Pyramid(k) = cone {
         if k < 3 {
             return cn.err("faces", "a pyramid needs at least 3 faces");
+        }
+        if k > MAX_PYRAMID_FACES {
+            return cn.err(
+                "faces",
+                format!(
+                    "{k} faces is too large (at most {MAX_PYRAMID_FACES}; cone = \"exact\" is the limit of many faces)"
+                ),
+            );
         }
     }
     Ok(if friction > 0.0 {

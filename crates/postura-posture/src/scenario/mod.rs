@@ -14,6 +14,8 @@ mod solver;
 mod tasks;
 mod toml_types;
 
+pub use contacts::MAX_PYRAMID_FACES;
+
 use crate::problem::*;
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::Model;

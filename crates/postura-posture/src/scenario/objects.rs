@@ -71,6 +71,9 @@ pub(super) fn parse_object(
             translation: center,
         })
     };
+    if let Some(field) = inapplicable_object_field(o) {
+        return obj.err(field, format!("does not apply to a {}", o.kind.get_ref()));
+    }
     let shape = match o.kind.get_ref().as_str() {
         "plane" => plane(&obj)?,
         "box" => {
@@ -98,8 +101,11 @@ pub(super) fn parse_object(
     };
     let ignore = ignored_links(&obj, robots)?;
     if let Some(m) = o.collision {
-        if !m.is_finite() {
-            return obj.err("collision", "threshold must be finite");
+        if !(m.is_finite() && m >= 0.0) {
+            return obj.err(
+                "collision",
+                format!("margin must be finite and >= 0, got {m}"),
+            );
         }
     }
     if environment.iter().any(|x| &x.name == o.name.get_ref()) {
@@ -115,6 +121,36 @@ pub(super) fn parse_object(
         collision_margin: o.collision,
         ignore,
     })
+}
+
+/// The first shape field given to an object whose type does not take it (such a field
+/// would be ignored); None for an unknown type (reported later).
+fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
+    let allowed: &[&str] = match o.kind.get_ref().as_str() {
+        "plane" => &["point", "normal", "x_axis", "half_extents"],
+        "box" => &["half_extents", "center", "rotation_wxyz"],
+        "sphere" => &["radius", "center", "rotation_wxyz"],
+        "capsule" => &["a", "b", "radius", "center", "rotation_wxyz"],
+        "mesh" => &["vertices", "file", "center", "rotation_wxyz"],
+        _ => return None,
+    };
+    let given = [
+        ("point", o.point.is_some()),
+        ("normal", o.normal.is_some()),
+        ("x_axis", o.x_axis.is_some()),
+        ("half_extents", o.half_extents.is_some()),
+        ("center", o.center.is_some()),
+        ("rotation_wxyz", o.rotation_wxyz.is_some()),
+        ("radius", o.radius.is_some()),
+        ("a", o.a.is_some()),
+        ("b", o.b.is_some()),
+        ("vertices", o.vertices.is_some()),
+        ("file", o.file.is_some()),
+    ];
+    given
+        .into_iter()
+        .find(|(name, set)| *set && !allowed.contains(name))
+        .map(|(name, _)| name)
 }
 
 /// A plane through `point` with `normal`, bounded by `half_extents = [a, b]` along

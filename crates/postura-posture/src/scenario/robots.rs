@@ -5,7 +5,10 @@ use super::toml_types::RobotToml;
 use super::{quat, Ctx, ScenarioError};
 use crate::problem::RobotSpec;
 use nalgebra::Vector3;
-use postura_robot::{load_robot, Model, RootKind};
+use postura_robot::{
+    load_robot_with, CollisionMeshes, CollisionModel, CollisionOptions, LoadOptions, Model,
+    RootKind,
+};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -18,7 +21,7 @@ pub(super) fn parse_robot(
     robots: &[RobotSpec],
 ) -> Result<RobotSpec, ScenarioError> {
     let f = format!("robot[{i}] '{}'", r.name.get_ref());
-    let model = load_model(ctx, &f, r, gravity)?;
+    let (model, meshes) = load_model(ctx, &f, r, gravity)?;
     if robots.iter().any(|x| &x.name == r.name.get_ref()) {
         return ctx.err(
             r.name.span().start,
@@ -28,14 +31,33 @@ pub(super) fn parse_robot(
     }
     let initial = initial_configuration(ctx, &f, r, &model)?;
     if let Some(eps) = r.self_collision {
-        if !eps.is_finite() {
+        if !(eps.is_finite() && eps >= 0.0) {
             return ctx.err(
                 r.name.span().start,
                 format!("{f}.self_collision"),
-                "threshold must be finite",
+                "threshold must be finite and >= 0",
             );
         }
     }
+    if let Some(a) = r.self_collision_activation {
+        if a.is_nan() || a < 0.0 {
+            return ctx.err(
+                r.name.span().start,
+                format!("{f}.self_collision_activation"),
+                "activation distance must be >= 0",
+            );
+        }
+    }
+    // Under collision_meshes = "skip" the collision model is built here, so that
+    // the skipped links are known (CollisionModel::skipped) before the solve.
+    let collision = if meshes == CollisionMeshes::Skip {
+        match CollisionModel::build(&model, CollisionOptions::default()) {
+            Ok(cm) => Some(Arc::new(cm)),
+            Err(e) => return ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
+        }
+    } else {
+        None
+    };
     Ok(RobotSpec {
         name: r.name.get_ref().clone(),
         source: r.urdf.get_ref().clone(),
@@ -45,18 +67,41 @@ pub(super) fn parse_robot(
         torque_limits: r.torque_limits,
         self_collision: r.self_collision,
         self_collision_activation: r.self_collision_activation,
-        collision: None,
+        collision,
     })
 }
 
+/// What `collision_meshes` asks for the links whose collision meshes cannot be read:
+/// `require` (default, an error) or `skip`.
+fn collision_meshes(
+    ctx: &Ctx<'_>,
+    f: &str,
+    r: &RobotToml,
+) -> Result<CollisionMeshes, ScenarioError> {
+    match r
+        .collision_meshes
+        .as_ref()
+        .map(|m| (m, m.get_ref().as_str()))
+    {
+        None | Some((_, "require")) => Ok(CollisionMeshes::Require),
+        Some((_, "skip")) => Ok(CollisionMeshes::Skip),
+        Some((m, other)) => ctx.err(
+            m.span().start,
+            format!("{f}.collision_meshes"),
+            format!("unknown value '{other}' (require or skip)"),
+        ),
+    }
+}
+
 /// The model from `urdf` (a `builtin:` name or a path) and `srdf`, with a free-flyer or
-/// fixed base and the scenario's gravity (`f` names the table in errors).
+/// fixed base, the collision-mesh policy (returned too) and the scenario's gravity (`f`
+/// names the table in errors).
 fn load_model(
     ctx: &Ctx<'_>,
     f: &str,
     r: &RobotToml,
     gravity: Vector3<f64>,
-) -> Result<Arc<Model>, ScenarioError> {
+) -> Result<(Arc<Model>, CollisionMeshes), ScenarioError> {
     let root = if r.fixed_base {
         RootKind::Fixed
     } else {
@@ -90,7 +135,13 @@ fn load_model(
             ),
         );
     }
-    let model = load_robot(&urdf_path, srdf.as_deref(), root).and_then(|m| {
+    let meshes = collision_meshes(ctx, f, r)?;
+    let load_opts = LoadOptions {
+        root,
+        collision_meshes: meshes,
+        ..LoadOptions::default()
+    };
+    let model = load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {
         if gravity != m.gravity() {
             m.with_gravity(gravity)
         } else {
@@ -98,7 +149,7 @@ fn load_model(
         }
     });
     match model {
-        Ok(m) => Ok(Arc::new(m)),
+        Ok(m) => Ok((Arc::new(m), meshes)),
         Err(e) => ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
     }
 }
@@ -146,13 +197,26 @@ fn initial_configuration(
         let off = model.base_repr();
         for (name, val) in js.get_ref() {
             match model.joint_index(name) {
-                Ok(j) if val.is_finite() => initial[off + j] = *val,
-                Ok(_) => {
+                Ok(_) if !val.is_finite() => {
                     return ctx.err(
                         js.span().start,
                         format!("{f}.initial_joints.{name}"),
                         "must be finite",
                     )
+                }
+                Ok(j) => {
+                    let info = &model.joints()[j];
+                    if *val < info.lower || *val > info.upper {
+                        return ctx.err(
+                            js.span().start,
+                            format!("{f}.initial_joints.{name}"),
+                            format!(
+                                "{val} is outside the joint limits [{}, {}]",
+                                info.lower, info.upper
+                            ),
+                        );
+                    }
+                    initial[off + j] = *val
                 }
                 Err(_) => {
                     return ctx.err(

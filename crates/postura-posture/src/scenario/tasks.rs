@@ -45,6 +45,19 @@ pub(super) fn parse_task(
     let at = t.kind.span().start;
     let robot = robot_index(ctx, robots, &format!("{f}.robot"), &t.robot, at)?;
     let frame = link_frame(ctx, at, &f, t.frame_rotation_wxyz, t.offset)?;
+    for (name, vals) in [
+        ("offset", Some(t.offset)),
+        ("target", t.target),
+        ("lower", t.lower),
+        ("upper", t.upper),
+    ] {
+        if vals.is_some_and(|a| !a.iter().all(|x| x.is_finite()))
+            && !(matches!(name, "lower" | "upper")
+                && vals.is_some_and(|a| a.iter().all(|x| !x.is_nan())))
+        {
+            return ctx.err(at, format!("{f}.{name}"), "must be finite");
+        }
+    }
     let tc = TaskCommon {
         ctx,
         t,

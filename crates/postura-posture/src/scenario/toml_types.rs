@@ -76,6 +76,7 @@ pub(super) struct RobotToml {
     pub(super) torque_limits: bool,
     pub(super) self_collision: Option<f64>,
     pub(super) self_collision_activation: Option<f64>,
+    pub(super) collision_meshes: Option<Spanned<String>>,
 }
 
 fn yes() -> bool {

@@ -185,7 +185,7 @@ fn tetrahedron_stl() -> Vec<u8> {
 /// humanoid's URDF (`urdf`), its SRDF (`srdf`) and a small convex STL (`file`).
 fn scratch_root(docs: &[toml::Table]) -> PathBuf {
     let root = std::env::temp_dir().join(format!("postura-scenario-ref-{}", std::process::id()));
-    let mut write = |rel: &str, bytes: &[u8]| {
+    let write = |rel: &str, bytes: &[u8]| {
         let p = root.join(rel);
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
         std::fs::write(&p, bytes).unwrap();

@@ -21,8 +21,7 @@ pub(super) fn parse_robot(
     robots: &[RobotSpec],
 ) -> Result<RobotSpec, ScenarioError> {
     let f = format!("robot[{i}] '{}'", r.name.get_ref());
-    let meshes = collision_meshes(ctx, &f, r)?;
-    let model = load_model(ctx, &f, r, gravity, meshes)?;
+    let (model, meshes) = load_model(ctx, &f, r, gravity)?;
     if robots.iter().any(|x| &x.name == r.name.get_ref()) {
         return ctx.err(
             r.name.span().start,
@@ -49,8 +48,8 @@ pub(super) fn parse_robot(
             );
         }
     }
-    // Under collision_meshes = "skip" the collision model is built here, so that the
-    // skipped links are known (CollisionModel::skipped) before the solve.
+    // Under collision_meshes = "skip" the collision model is built here, so that
+    // the skipped links are known (CollisionModel::skipped) before the solve.
     let collision = if meshes == CollisionMeshes::Skip {
         match CollisionModel::build(&model, CollisionOptions::default()) {
             Ok(cm) => Some(Arc::new(cm)),
@@ -72,8 +71,8 @@ pub(super) fn parse_robot(
     })
 }
 
-/// `collision_meshes`: whether unusable collision meshes are errors (`require`, the
-/// default) or skipped with a warning (`skip`).
+/// What `collision_meshes` asks for the links whose collision meshes cannot be read:
+/// `require` (default, an error) or `skip`.
 fn collision_meshes(
     ctx: &Ctx<'_>,
     f: &str,
@@ -95,14 +94,14 @@ fn collision_meshes(
 }
 
 /// The model from `urdf` (a `builtin:` name or a path) and `srdf`, with a free-flyer or
-/// fixed base and the scenario's gravity (`f` names the table in errors).
+/// fixed base, the collision-mesh policy (returned too) and the scenario's gravity (`f`
+/// names the table in errors).
 fn load_model(
     ctx: &Ctx<'_>,
     f: &str,
     r: &RobotToml,
     gravity: Vector3<f64>,
-    collision_meshes: CollisionMeshes,
-) -> Result<Arc<Model>, ScenarioError> {
+) -> Result<(Arc<Model>, CollisionMeshes), ScenarioError> {
     let root = if r.fixed_base {
         RootKind::Fixed
     } else {
@@ -136,9 +135,10 @@ fn load_model(
             ),
         );
     }
+    let meshes = collision_meshes(ctx, f, r)?;
     let load_opts = LoadOptions {
         root,
-        collision_meshes,
+        collision_meshes: meshes,
         ..LoadOptions::default()
     };
     let model = load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {
@@ -149,7 +149,7 @@ fn load_model(
         }
     });
     match model {
-        Ok(m) => Ok(Arc::new(m)),
+        Ok(m) => Ok((Arc::new(m), meshes)),
         Err(e) => ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
     }
 }

@@ -45,7 +45,19 @@ pub(super) fn parse_task(
     let at = t.kind.span().start;
     let robot = robot_index(ctx, robots, &format!("{f}.robot"), &t.robot, at)?;
     let frame = link_frame(ctx, at, &f, t.frame_rotation_wxyz, t.offset)?;
-    check_finite_vectors(ctx, at, &f, t)?;
+    for (name, vals) in [
+        ("offset", Some(t.offset)),
+        ("target", t.target),
+        ("lower", t.lower),
+        ("upper", t.upper),
+    ] {
+        if vals.is_some_and(|a| !a.iter().all(|x| x.is_finite()))
+            && !(matches!(name, "lower" | "upper")
+                && vals.is_some_and(|a| a.iter().all(|x| !x.is_nan())))
+        {
+            return ctx.err(at, format!("{f}.{name}"), "must be finite");
+        }
+    }
     let tc = TaskCommon {
         ctx,
         t,
@@ -144,28 +156,4 @@ fn gaze_task(tc: &TaskCommon<'_>) -> Result<TaskSpec, ScenarioError> {
         frame: tc.frame,
         target: v(p),
     })
-}
-
-/// `offset` and `target` must be finite; `lower` and `upper` may hold ±inf (a free axis)
-/// but not NaN.
-fn check_finite_vectors(
-    ctx: &Ctx<'_>,
-    at: usize,
-    f: &str,
-    t: &TaskToml,
-) -> Result<(), ScenarioError> {
-    for (name, vals) in [
-        ("offset", Some(t.offset)),
-        ("target", t.target),
-        ("lower", t.lower),
-        ("upper", t.upper),
-    ] {
-        if vals.is_some_and(|a| !a.iter().all(|x| x.is_finite()))
-            && !(matches!(name, "lower" | "upper")
-                && vals.is_some_and(|a| a.iter().all(|x| !x.is_nan())))
-        {
-            return ctx.err(at, format!("{f}.{name}"), "must be finite");
-        }
-    }
-    Ok(())
 }

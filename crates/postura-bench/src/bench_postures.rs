@@ -55,10 +55,12 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_posture::{
-    ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem, PostureSpec,
-    RobotSpec, Support, WrenchModel,
+    verify, ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem,
+    PostureSolution, PostureSpec, RobotSpec, Support, VerifyTolerances, WrenchModel,
 };
-use postura_robot::{load_robot, CollisionModel, CollisionOptions, Data, Model, RootKind};
+use postura_robot::{
+    load_robot, CollisionModel, CollisionOptions, ConvexShape, Data, Model, RootKind,
+};
 use postura_sqp::{FallbackSolver, HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -945,7 +947,7 @@ pub fn build_problem(
 }
 
 /// Tries candidate `candidate` for `contacts` contacts: `Some(problem)` when the solver
-/// converges from `q_rand`.
+/// converges from `q_rand` and the solution passes the verifier.
 pub fn try_candidate(
     robot: &BenchRobot,
     opts: &BenchOptions,
@@ -960,8 +962,8 @@ pub fn try_candidate(
     let (mut problem, _) =
         build_problem(robot, opts, candidate, &q_rand, &targets, settings.clone())?;
     let mut solver = SqpSolver::new(settings);
-    let (_, r) = problem.solve_with(&mut solver);
-    if !r.status.is_converged() {
+    let (sol, r) = problem.solve_with(&mut solver);
+    if !r.status.is_converged() || !verify(&sol, &VerifyTolerances::default()).passed() {
         return Ok(None);
     }
     let n = robot.model.repr_size();
@@ -1092,6 +1094,77 @@ pub struct SolveRecord {
     pub evaluation_time_s: f64,
     /// Initial distance d.
     pub initial_distance: f64,
+    /// Whether the solution passed the verifier ([`postura_posture::verify`], default
+    /// tolerances); a success is converged and verified.
+    #[serde(default)]
+    pub verified: bool,
+    /// The verifier's failed checks (`"<check> <subject>"`), empty when verified.
+    #[serde(default)]
+    pub failed_checks: Vec<String>,
+    /// The final point, to re-check the solve outside the program.
+    #[serde(default)]
+    pub solution: Option<RecordedSolution>,
+}
+
+impl SolveRecord {
+    /// Converged and verified.
+    pub fn success(&self) -> bool {
+        self.converged && self.verified
+    }
+}
+
+/// The final point of a solve (docs/formats.md, "Posture benchmark records").
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RecordedSolution {
+    /// The configuration (layout of the export's `configuration_layout`).
+    pub configuration: Vec<f64>,
+    /// Per contact, in the problem's order (the export's `targets`): its name and its
+    /// forces in N, world coordinates, exerted on the robot: for a sole the 4 corner
+    /// forces (12 numbers, corners (a, b), (−a, b), (−a, −b), (a, −b) of the contact
+    /// frame), for a gripper the force and the couple about the contact frame origin (6).
+    pub contacts: Vec<RecordedContact>,
+}
+
+/// The forces of one contact in a [`RecordedSolution`].
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RecordedContact {
+    /// Contact name.
+    pub name: String,
+    /// Forces (N, world; layout of [`RecordedSolution::contacts`]).
+    pub forces: Vec<f64>,
+}
+
+impl RecordedSolution {
+    /// The configuration and contact forces of a solution of a benchmark problem.
+    pub fn of(sol: &PostureSolution) -> RecordedSolution {
+        let contacts = sol
+            .contacts
+            .iter()
+            .map(|c| RecordedContact {
+                name: c.name.clone(),
+                forces: if c.point_forces.is_empty() {
+                    c.force_world
+                        .iter()
+                        .chain(c.torque_world.iter())
+                        .copied()
+                        .collect()
+                } else {
+                    c.point_forces
+                        .iter()
+                        .flat_map(|(_, f)| f.iter().copied())
+                        .collect()
+                },
+            })
+            .collect();
+        RecordedSolution {
+            configuration: sol
+                .robots
+                .first()
+                .map(|r| r.configuration.clone())
+                .unwrap_or_default(),
+            contacts,
+        }
+    }
 }
 
 /// Solves one problem from every fraction with every Hessian option (in that order:
@@ -1130,6 +1203,7 @@ pub fn run_problem(
                     source,
                 })?;
             let (sol, r) = problem.solve_with_fallback(&mut solver);
+            let report = verify(&sol, &VerifyTolerances::default());
             if trace {
                 eprintln!(
                     "trace: {} contacts, problem {index}, Hessian {}, fraction {f}",
@@ -1156,6 +1230,12 @@ pub fn run_problem(
                 qp_time_s: r.stats.qp_time.as_secs_f64(),
                 evaluation_time_s: r.stats.evaluation_time.as_secs_f64(),
                 initial_distance: initial_distance(&robot.model, &q, &p.q_star),
+                verified: report.passed(),
+                failed_checks: report
+                    .failures()
+                    .map(|c| format!("{} {}", c.kind.as_str(), c.subject))
+                    .collect(),
+                solution: Some(RecordedSolution::of(&sol)),
             });
             progress();
         }
@@ -1209,7 +1289,8 @@ pub struct RunInfo {
 }
 
 /// One JSON line of `postura bench postures --json`: a (contacts, fraction, Hessian
-/// option) cell. Times and iterations are over the converged solves (`null` when none).
+/// option) cell. A success is a solve that converged and whose solution passes the
+/// verifier; times and iterations are over the successes (`null` when none).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BenchSummary {
     /// Robot name.
@@ -1228,25 +1309,32 @@ pub struct BenchSummary {
     pub restoration_hessian_mode: String,
     /// Fallback variants of a chained option, in order (empty for a single variant).
     pub fallbacks: Vec<String>,
-    /// Converged solves that needed a fallback attempt.
+    /// Successes that needed a fallback attempt.
     pub rescued: usize,
     /// Problems solved.
     pub problems: usize,
-    /// Converged solves.
+    /// Successes: converged and verified.
     pub successes: usize,
     /// successes / problems.
     pub success_rate: f64,
-    /// Median wall time of the converged solves (s).
+    /// Converged solves (verified or not).
+    #[serde(default)]
+    pub converged: usize,
+    /// Share of the converged solves whose solution passes the verifier (`null` when none
+    /// converged).
+    #[serde(default)]
+    pub verified_rate: Option<f64>,
+    /// Median wall time of the successes (s).
     pub median_time_s: Option<f64>,
-    /// Mean wall time of the converged solves (s).
+    /// Mean wall time of the successes (s).
     pub mean_time_s: Option<f64>,
-    /// Median iterations of the converged solves.
+    /// Median iterations of the successes.
     pub median_iterations: Option<f64>,
-    /// Total time over total iterations of the converged solves (s).
+    /// Total time over total iterations of the successes (s).
     pub mean_time_per_iteration_s: Option<f64>,
-    /// Share of the converged solves' time spent in the QP solver.
+    /// Share of the successes' time spent in the QP solver.
     pub qp_time_share: Option<f64>,
-    /// Share of the converged solves' time spent in function evaluations.
+    /// Share of the successes' time spent in function evaluations.
     pub evaluation_time_share: Option<f64>,
     /// Mean initial distance over all problems.
     pub mean_initial_distance: f64,
@@ -1296,7 +1384,8 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
                 r.contacts == contacts && r.fraction.to_bits() == fb && r.hessian == hessian
             })
             .collect();
-        let ok: Vec<&&SolveRecord> = rs.iter().filter(|r| r.converged).collect();
+        let ok: Vec<&&SolveRecord> = rs.iter().filter(|r| r.success()).collect();
+        let converged = rs.iter().filter(|r| r.converged).count();
         let mut times: Vec<f64> = ok.iter().map(|r| r.time_s).collect();
         let mut iters: Vec<f64> = ok.iter().map(|r| r.iterations as f64).collect();
         let mut statuses: BTreeMap<String, usize> = Status::ALL
@@ -1322,7 +1411,7 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
             hessian_update: h.primary.update.as_str().to_string(),
             restoration_hessian_mode: h.primary.restoration_mode.as_str().to_string(),
             fallbacks: h.fallbacks.iter().map(|v| v.label()).collect(),
-            rescued: rs.iter().filter(|r| r.converged && r.attempts > 1).count(),
+            rescued: rs.iter().filter(|r| r.success() && r.attempts > 1).count(),
             problems: rs.len(),
             successes: ok.len(),
             success_rate: if rs.is_empty() {
@@ -1330,6 +1419,8 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
             } else {
                 ok.len() as f64 / rs.len() as f64
             },
+            converged,
+            verified_rate: (converged > 0).then(|| ok.len() as f64 / converged as f64),
             mean_time_s: mean(&times),
             median_time_s: median(&mut times),
             median_iterations: median(&mut iters),
@@ -1349,8 +1440,9 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
     out
 }
 
-/// A table for people: success rate and median time per (contacts, Hessian option) ×
-/// fraction, then the failure reasons (Table I) per Hessian option.
+/// A table for people: success rate (converged and verified) and median time per
+/// (contacts, Hessian option) × fraction, the converged solves that do not verify, then
+/// the failure reasons (Table I) per Hessian option.
 pub fn table(summaries: &[BenchSummary]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
@@ -1391,6 +1483,19 @@ pub fn table(summaries: &[BenchSummary]) -> String {
             }
         }
         s.push('\n');
+    }
+    for x in summaries {
+        if x.converged > x.successes {
+            let _ = writeln!(
+                s,
+                "{} contacts, {}, n={:.2}: {} of {} converged solves do not pass the verifier (not counted as successes)",
+                x.contacts,
+                x.hessian,
+                x.fraction,
+                x.converged - x.successes,
+                x.converged
+            );
+        }
     }
     s.push_str("\nFailure reasons (Table I), share of the failed solves:\n");
     let mut by_h: Vec<(String, BTreeMap<String, usize>)> = Vec::new();
@@ -1447,12 +1552,31 @@ pub struct ExportedProblem {
     /// The problem.
     #[serde(flatten)]
     pub problem: BenchProblem,
+    /// The contact forces every solve of the problem starts from (the generator's default
+    /// guess: the weight shared between the soles' corners), per contact in the order of
+    /// `targets`, in the layout of the records' solutions ([`RecordedSolution`]).
+    #[serde(default)]
+    pub initial_forces: Vec<RecordedContact>,
     /// Its starting points, one per fraction.
     pub starts: Vec<ExportedStart>,
 }
 
-/// The `--export` file: everything another solver needs to solve exactly the same
-/// problems from exactly the same starting points.
+/// A link's collision capsule in an export: the segment [a, b] (link frame) swept by a
+/// ball of `radius`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExportedCapsule {
+    /// Link name.
+    pub link: String,
+    /// First end of the segment (link frame, m).
+    pub a: [f64; 3],
+    /// Second end of the segment (link frame, m).
+    pub b: [f64; 3],
+    /// Radius (m).
+    pub radius: f64,
+}
+
+/// The `--export` file (docs/formats.md, "Posture benchmark export"): everything another
+/// solver needs to solve exactly the same problems from exactly the same starting points.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct BenchExport {
     /// [`EXPORT_FORMAT`].
@@ -1481,6 +1605,9 @@ pub struct BenchExport {
     pub self_collision_margin: f64,
     /// Activation distance used to select the pairs (m).
     pub self_collision_activation: Option<f64>,
+    /// Every link's collision capsule (the shapes of the self-collision pairs).
+    #[serde(default)]
+    pub collision_capsules: Vec<ExportedCapsule>,
     /// Cost of the problems.
     pub cost: CostChoice,
     /// Fractions n.
@@ -1490,15 +1617,66 @@ pub struct BenchExport {
 }
 
 impl BenchExport {
-    /// The export of a run.
+    /// The export of a run (each problem is built once to read its starting forces).
     pub fn new(
         robot: &BenchRobot,
         opts: &BenchOptions,
         fractions: &[f64],
         problems: &[BenchProblem],
-    ) -> BenchExport {
+    ) -> Result<BenchExport, BenchError> {
         let m = &robot.model;
-        BenchExport {
+        let mut exported = Vec::with_capacity(problems.len());
+        for p in problems {
+            let settings = HessianOption::default().settings(opts.max_iterations);
+            let (problem, x) =
+                build_problem(robot, opts, p.candidate, &p.q_rand, &p.targets, settings)?;
+            let initial_forces = p
+                .targets
+                .iter()
+                .zip(problem.contact_forces(&x))
+                .map(|(t, forces)| RecordedContact {
+                    name: t.name.clone(),
+                    forces,
+                })
+                .collect();
+            exported.push(ExportedProblem {
+                problem: p.clone(),
+                initial_forces,
+                starts: fractions
+                    .iter()
+                    .map(|&f| {
+                        let q = start_configuration(m, &p.q_star, &p.q0, f);
+                        ExportedStart {
+                            fraction: f,
+                            initial_distance: initial_distance(m, &q, &p.q_star),
+                            configuration: q,
+                        }
+                    })
+                    .collect(),
+            });
+        }
+        let links = m.links();
+        let collision_capsules = robot
+            .collision
+            .shapes()
+            .iter()
+            .filter_map(|s| match &s.shape {
+                ConvexShape::Capsule { a, b, radius } => Some(ExportedCapsule {
+                    link: links[s.link].name.clone(),
+                    a: [a.x, a.y, a.z],
+                    b: [b.x, b.y, b.z],
+                    radius: *radius,
+                }),
+                ConvexShape::Sphere { center, radius } => Some(ExportedCapsule {
+                    link: links[s.link].name.clone(),
+                    a: [center.x, center.y, center.z],
+                    b: [center.x, center.y, center.z],
+                    radius: *radius,
+                }),
+                _ => None,
+            })
+            .collect();
+        Ok(BenchExport {
             format: EXPORT_FORMAT.to_string(),
             robot: m.name().to_string(),
             source: robot.source.clone(),
@@ -1506,32 +1684,17 @@ impl BenchExport {
             configuration_layout: "[base translation (3, world), base rotation (9, column-major, base to world), joints (joint_names order)]".into(),
             joint_names: m.joints().iter().map(|j| j.name.clone()).collect(),
             reference_configuration: robot.reference.clone(),
-            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside friction pyramids (4 faces, coefficient friction) about the target rotation's z axis; grippers exert any force and couple; every listed self-collision pair of capsules is at least self_collision_margin apart. Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the squared contact forces in units of weight/60; 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
+            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside friction pyramids (4 faces, coefficient friction) about the target rotation's z axis; grippers exert any force and couple; every listed self-collision pair of capsules (collision_capsules: segment a-b in the link frame swept by radius) is at least self_collision_margin apart. Every solve starts from the problem's initial_forces (N, world: 4 corner forces per sole, force and couple per gripper). Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the squared contact forces in units of weight/60; 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
             seed: opts.seed,
             blend_half_sitting: opts.blend_half_sitting,
             friction: opts.friction,
             self_collision_margin: SELF_COLLISION_MARGIN,
             self_collision_activation: opts.self_collision_activation,
+            collision_capsules,
             cost: opts.cost,
             fractions: fractions.to_vec(),
-            problems: problems
-                .iter()
-                .map(|p| ExportedProblem {
-                    problem: p.clone(),
-                    starts: fractions
-                        .iter()
-                        .map(|&f| {
-                            let q = start_configuration(m, &p.q_star, &p.q0, f);
-                            ExportedStart {
-                                fraction: f,
-                                initial_distance: initial_distance(m, &q, &p.q_star),
-                                configuration: q,
-                            }
-                        })
-                        .collect(),
-                })
-                .collect(),
-        }
+            problems: exported,
+        })
     }
     /// The options that rebuild the same problems.
     pub fn options(&self) -> BenchOptions {
@@ -1626,7 +1789,7 @@ pub fn plot_fig9(
             {
                 let b = ((r.initial_distance / w) as usize).min(bins - 1);
                 acc[b].0 += 1;
-                if r.converged {
+                if r.success() {
                     acc[b].1 += 1;
                     acc[b].2 += r.time_s;
                 }

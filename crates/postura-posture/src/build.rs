@@ -24,7 +24,7 @@ pub(crate) struct RobotVars {
 
 /// A built posture problem, ready to solve.
 pub struct PostureProblem {
-    pub(crate) spec: PostureSpec,
+    pub(crate) spec: Arc<PostureSpec>,
     pub(crate) problem: Problem,
     pub(crate) robot_vars: Vec<RobotVars>,
     pub(crate) force_vars: Vec<VariableId>,
@@ -666,7 +666,7 @@ impl PostureSpec {
         }
         let problem = b.build().map_err(pb("problem"))?;
         Ok(PostureProblem {
-            spec,
+            spec: Arc::new(spec),
             problem,
             robot_vars,
             force_vars,

@@ -16,6 +16,7 @@ pub mod problem;
 pub mod scenario;
 pub mod solution;
 pub mod state;
+pub mod verify;
 
 pub use build::PostureProblem;
 pub use functions::Plane;
@@ -27,6 +28,7 @@ pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
 pub use solution::{ContactWrench, PostureSolution, RobotPosture};
+pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};
 
 /// μ_min of the main-phase Hessian regularization in the posture generator (Sec. III-D;
 /// the solver's default is 1e-6, kept in restoration): the eigenvalues below 3e-5 times the

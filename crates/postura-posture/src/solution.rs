@@ -6,6 +6,7 @@ use super::build::*;
 use super::problem::*;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use postura_sqp::{SolveResult, Status};
+use std::sync::Arc;
 
 /// The wrench of a contact at the solution (world, exerted on the robot).
 #[derive(Debug, Clone)]
@@ -75,6 +76,9 @@ pub struct PostureSolution {
     /// Statuses of the failed attempts when fallback settings were tried, in order (empty
     /// when the first solve converged).
     pub failed_attempts: Vec<Status>,
+    /// The problem it solves (robot models, surfaces, friction, collision models and
+    /// margins, targets): what [`crate::verify()`] checks the solution against.
+    pub spec: Arc<PostureSpec>,
 }
 
 fn quat_wxyz(r: &Matrix3<f64>) -> [f64; 4] {
@@ -83,6 +87,26 @@ fn quat_wxyz(r: &Matrix3<f64>) -> [f64; 4] {
 }
 
 impl PostureProblem {
+    /// Each contact's wrench variables at the point `x` of the problem (e.g. its initial
+    /// point), in N, world coordinates, exerted on the robot: 3 numbers per corner force
+    /// (corner contacts), the force (single-force contacts), or the force and the couple
+    /// about the contact frame origin (6, wrench contacts).
+    pub fn contact_forces(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        self.spec
+            .contacts
+            .iter()
+            .zip(&self.force_vars)
+            .map(|(c, v)| {
+                let scale = self.spec.wrench_layout(c).scale;
+                self.problem
+                    .variable_value(x, *v)
+                    .iter()
+                    .map(|f| f * scale)
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Reads robots' postures and contact wrenches from a solver result.
     pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
         let x = &r.x;
@@ -210,6 +234,7 @@ impl PostureProblem {
             cost: r.cost,
             worst_constraint: worst,
             failed_attempts: r.failed_attempts.clone(),
+            spec: Arc::clone(&self.spec),
         }
     }
 }

@@ -208,6 +208,8 @@ fn benchmark_is_deterministic_summarized_and_exported() {
             "hessian",
             "problems",
             "success_rate",
+            "verified_rate",
+            "converged",
             "median_time_s",
             "mean_time_s",
             "median_iterations",
@@ -218,7 +220,14 @@ fn benchmark_is_deterministic_summarized_and_exported() {
         }
         assert_eq!(x.problems, 3);
         assert_eq!(x.statuses.values().sum::<usize>(), 3);
-        assert_eq!(x.statuses["converged"], x.successes);
+        assert_eq!(x.statuses["converged"], x.converged);
+        assert!(x.successes <= x.converged);
+        if x.converged > 0 {
+            assert_eq!(
+                x.verified_rate,
+                Some(x.successes as f64 / x.converged as f64)
+            );
+        }
         assert!((x.success_rate - x.successes as f64 / 3.0).abs() < 1e-15);
         let back: BenchSummary = serde_json::from_str(&serde_json::to_string(x).unwrap()).unwrap();
         assert_eq!(back.statuses, x.statuses);
@@ -232,12 +241,18 @@ fn benchmark_is_deterministic_summarized_and_exported() {
         std::process::id()
     ));
     BenchExport::new(&robot, &o, &fractions, &problems)
+        .unwrap()
         .write(&path)
         .unwrap();
     let e = BenchExport::read(&path).unwrap();
     std::fs::remove_file(&path).ok();
     assert_eq!(e.problems.len(), 3);
     assert_eq!(e.joint_names.len(), m.nq());
+    // Every capsule of the collision model, on a link of the robot.
+    assert_eq!(e.collision_capsules.len(), robot.collision.shapes().len());
+    for c in &e.collision_capsules {
+        assert!(m.link_index(&c.link).is_ok() && c.radius > 0.0);
+    }
     let eo = e.options();
     for (pi, ep) in e.problems.iter().enumerate() {
         assert_eq!(ep.problem.q_star, problems[pi].q_star);
@@ -262,12 +277,38 @@ fn benchmark_is_deterministic_summarized_and_exported() {
             .map(|(_, r)| r.len())
             .sum();
         assert_eq!(rows, ep.problem.self_collision_pairs.len());
+        // The exported starting forces are the problem's.
+        let start_forces = problem.contact_forces(&x);
+        assert_eq!(ep.initial_forces.len(), ep.problem.targets.len());
+        for (c, f) in ep.initial_forces.iter().zip(&start_forces) {
+            assert_eq!(&c.forces, f, "{}", c.name);
+        }
+        let weight = m.total_mass() * m.gravity().norm();
+        let total_z: f64 = ep
+            .initial_forces
+            .iter()
+            .take(2)
+            .map(|c| c.forces.iter().skip(2).step_by(3).sum::<f64>())
+            .sum();
+        // The weight shared between the soles that face up (none when both are steep).
+        assert!(
+            total_z == 0.0 || (total_z - weight).abs() < 1e-9 * weight,
+            "soles carry {total_z} N of {weight} N"
+        );
         let mut solver = SqpSolver::new(h.settings(None));
         for (k, st) in ep.starts.iter().enumerate() {
             x[..m.repr_size()].copy_from_slice(&st.configuration);
             problem.problem_mut().set_initial_point(&x).unwrap();
-            let (_, r) = problem.solve_with(&mut solver);
+            let (sol, r) = problem.solve_with(&mut solver);
             let rec = &records[2 * pi + k];
+            // The record holds the solution, which re-verifies outside the run.
+            let stored = rec.solution.as_ref().expect("recorded solution");
+            assert_eq!(stored, &RecordedSolution::of(&sol));
+            assert_eq!(
+                rec.verified,
+                postura_posture::verify(&sol, &Default::default()).passed()
+            );
+            assert_eq!(rec.success(), rec.converged && rec.verified);
             assert_eq!(rec.fraction, st.fraction);
             assert_eq!(r.status.as_str(), rec.status);
             assert_eq!(r.iterations, rec.iterations);

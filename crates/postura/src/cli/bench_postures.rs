@@ -294,7 +294,7 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
         print!("{}", table(&summaries));
     }
     if let Some(path) = &args.export {
-        BenchExport::new(&robot, &opts, &args.fractions, &all_problems)
+        BenchExport::new(&robot, &opts, &args.fractions, &all_problems)?
             .write(path)
             .with_context(|| format!("writing {}", path.display()))?;
     }

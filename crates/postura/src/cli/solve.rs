@@ -1,11 +1,15 @@
 //! `postura solve [SCENARIO.toml] [--out RESULT.json]`: the posture generator.
 //!
 //! Without a scenario, solves the built-in default (the built-in humanoid on both feet
-//! with a hand on a wall). Exit codes: 0 converged, 1 the solver failed (status and
-//! message printed, the result file still written), 2 bad input (scenario errors name
-//! the file, line and field).
+//! with a hand on a wall). Every solution is checked by the independent verifier
+//! ([`postura_posture::verify`]): the summary says "verified" or lists the checks that
+//! fail, and the result JSON carries the report under `"verification"` (docs/formats.md).
+//! Exit codes: 0 converged and verified, 1 the solver failed or the solution does not
+//! verify (status, message and failed checks printed, the result file still written),
+//! 2 bad input (scenario errors name the file, line and field).
 use postura_posture::{
-    load_scenario, parse_scenario, PostureSpec, ScenarioOptions, DEFAULT_SCENARIO,
+    load_scenario, parse_scenario, verify, PostureSpec, ScenarioOptions, VerifyTolerances,
+    DEFAULT_SCENARIO,
 };
 use postura_sqp::{HessianMode, HessianUpdate};
 use std::path::PathBuf;
@@ -16,7 +20,7 @@ use std::process::ExitCode;
 pub struct SolveArgs {
     /// Scenario file (TOML); the built-in default scenario when absent.
     pub scenario: Option<PathBuf>,
-    /// Write the result JSON here (contract of DESIGN.md, "Posture result").
+    /// Write the result JSON here (docs/formats.md, "Posture result"), with the verification report.
     #[arg(long, short)]
     pub out: Option<PathBuf>,
     /// Root folder for relative robot paths (default: $POSTURA_ROBOTS, else <shared>/robots).
@@ -127,7 +131,9 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
-    let json = sol.to_json();
+    let report = verify(&sol, &VerifyTolerances::default());
+    let mut json = sol.to_json();
+    json["verification"] = report.to_json();
     if let Some(out) = &args.out {
         std::fs::write(out, serde_json::to_string_pretty(&json)? + "\n")
             .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", out.display()))?;
@@ -136,6 +142,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&json)?);
     } else {
         print!("{}", sol.summary());
+        print!("{}", report.summary());
     }
     if repeats > 1 {
         times.sort_by(f64::total_cmp);
@@ -147,7 +154,10 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
             times[times.len() - 1] * 1e3
         );
     }
-    Ok(if sol.status.is_converged() {
+    if args.json && !report.passed() {
+        eprint!("{}", report.summary());
+    }
+    Ok(if sol.status.is_converged() && report.passed() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -238,7 +238,11 @@ fn self_collision_is_caught(sol: &PostureSolution) {
             let mut s = sol.clone();
             s.robots[0].configuration[model.base_repr() + j] = q;
             let report = verify(&s, &tol);
-            if let Some(c) = report.of_kind(CheckKind::SelfCollision).find(|c| !c.passed) {
+            let failed = report
+                .of_kind(CheckKind::SelfCollision)
+                .find(|c| !c.passed)
+                .cloned();
+            if let Some(c) = failed {
                 assert!(c.worst.contains(" / "), "names the pair: {}", c.worst);
                 let [a, b] = c.witness.expect("witness points");
                 assert!(a.iter().chain(b.iter()).all(|v| v.is_finite()));

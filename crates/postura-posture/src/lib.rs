@@ -17,6 +17,7 @@ pub mod scenario;
 pub mod settings;
 pub mod solution;
 pub mod state;
+pub mod verify;
 
 pub use build::PostureProblem;
 pub use functions::Plane;
@@ -29,3 +30,4 @@ pub use scenario::{
 };
 pub use settings::PostureSettings;
 pub use solution::{ContactWrench, PostureSolution, RobotPosture};
+pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};

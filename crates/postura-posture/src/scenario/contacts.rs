@@ -359,22 +359,3 @@ fn fixed(
         support,
     ))
 }
-
-/// Largest number of faces of a linearized friction cone: each face is one constraint
-/// row per contact point, and the solver's storage is dense.
-pub const MAX_PYRAMID_FACES: usize = 64;
-
-/// True when the points (contact-frame corners) span a non-zero area.
-fn spans_area(p: &[Vector3<f64>]) -> bool {
-    let Some(first) = p.first() else {
-        return false;
-    };
-    let scale = p.iter().map(|q| (q - first).norm()).fold(0.0, f64::max);
-    if scale == 0.0 {
-        return false;
-    }
-    p.iter().any(|a| {
-        p.iter()
-            .any(|b| (a - first).cross(&(b - first)).norm() > 1e-9 * scale * scale)
-    })
-}

@@ -281,33 +281,3 @@ fn ignored_links(
     }
     Ok(ignore)
 }
-
-/// The first shape field given to an object whose type does not take it (such a field
-/// would be ignored); None for an unknown type (reported later).
-fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
-    let allowed: &[&str] = match o.kind.get_ref().as_str() {
-        "plane" => &["point", "normal", "x_axis", "half_extents"],
-        "box" => &["half_extents", "center", "rotation_wxyz"],
-        "sphere" => &["radius", "center", "rotation_wxyz"],
-        "capsule" => &["a", "b", "radius", "center", "rotation_wxyz"],
-        "mesh" => &["vertices", "file", "center", "rotation_wxyz"],
-        _ => return None,
-    };
-    let given = [
-        ("point", o.point.is_some()),
-        ("normal", o.normal.is_some()),
-        ("x_axis", o.x_axis.is_some()),
-        ("half_extents", o.half_extents.is_some()),
-        ("center", o.center.is_some()),
-        ("rotation_wxyz", o.rotation_wxyz.is_some()),
-        ("radius", o.radius.is_some()),
-        ("a", o.a.is_some()),
-        ("b", o.b.is_some()),
-        ("vertices", o.vertices.is_some()),
-        ("file", o.file.is_some()),
-    ];
-    given
-        .into_iter()
-        .find(|(name, set)| *set && !allowed.contains(name))
-        .map(|(name, _)| name)
-}

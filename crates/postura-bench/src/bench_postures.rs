@@ -554,7 +554,8 @@ impl ContactTarget {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CostChoice {
-    /// Σ (q_j − q_ref,j)² over the joints plus 10⁻⁵ Σ ‖f/unit‖² over the contact forces.
+    /// Σ (q_j − q_ref,j)² over the joints plus 10⁻⁵ Σ ‖f‖² over the contact forces in N²
+    /// (the force cost's weight is per N²).
     Posture,
     /// No cost: a feasibility problem.
     None,
@@ -1509,7 +1510,7 @@ impl BenchExport {
             configuration_layout: "[base translation (3, world), base rotation (9, column-major, base to world), joints (joint_names order)]".into(),
             joint_names: m.joints().iter().map(|j| j.name.clone()).collect(),
             reference_configuration: robot.reference.clone(),
-            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside friction pyramids (4 faces, coefficient friction) about the target rotation's z axis; grippers exert any force and couple; every listed self-collision pair of capsules is at least self_collision_margin apart. Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the squared contact forces in units of weight/60; 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
+            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside friction pyramids (4 faces, coefficient friction) about the target rotation's z axis, the faces' first direction along the target rotation's x axis; grippers exert any force and couple; every listed self-collision pair of capsules is at least self_collision_margin apart. Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the sum of the squared contact forces in N^2 (each corner force, gripper force and couple component); 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
             seed: opts.seed,
             blend_half_sitting: opts.blend_half_sitting,
             friction: opts.friction,

@@ -10,7 +10,10 @@
 //! println!("{}", solution.summary());
 //! ```
 
+mod assembly;
 pub mod build;
+pub mod entity;
+pub mod features;
 pub mod functions;
 pub mod problem;
 pub mod scenario;
@@ -19,6 +22,8 @@ pub mod solution;
 pub mod state;
 
 pub use build::PostureProblem;
+pub use entity::{Entity, FrameRef};
+pub use features::{Feature, FeatureGraph};
 pub use functions::Plane;
 pub use problem::{
     ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, PostureError,

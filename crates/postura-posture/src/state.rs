@@ -1,9 +1,11 @@
-//! The per-robot evaluation cache shared by all the functions of one robot.
+//! The per-robot evaluation cache shared by all the robot-layer evaluations of one robot.
 //!
 //! The SQP solver evaluates every cost and constraint at the same iterate one after the
-//! other; the functions of one robot hold the same [`SharedRobot`] so that forward
-//! kinematics (and the joint Jacobians, computed lazily by `postura-robot`) run once per
-//! iterate instead of once per function.
+//! other. The expression graph evaluates each link-frame and CoM node once per iterate
+//! ([`crate::features`]); those nodes and the robot-layer functions (statics, torque
+//! cost, collisions) hold the same [`SharedRobot`] so that forward kinematics (and the
+//! joint Jacobians, computed lazily by `postura-robot`) run once per iterate for all of
+//! them.
 
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::{Data, Model, RobotError};

@@ -180,7 +180,9 @@ impl<'s> Assembly<'s> {
             .add_variable(&name, manifold.clone(), x)
             .map_err(pb(item))?;
         let n = manifold.tangent_size();
-        self.b.set_typical_step(v, &vec![step; n]).map_err(pb(item))?;
+        self.b
+            .set_typical_step(v, &vec![step; n])
+            .map_err(pb(item))?;
         let x = self.b.variables()[v.0].initial.clone();
         out.push((v, name, manifold, x));
         Ok(v)
@@ -198,10 +200,16 @@ impl<'s> Assembly<'s> {
             let mut reg = Vec::new();
             if m.is_free_flyer() {
                 let name = format!("{} base translation", rs.name);
-                self.variable(&item, name, make::real(3), &rs.initial[0..3], 0.05, &mut reg)?;
-                let rot = crate::build::orthonormalize(&Matrix3::from_column_slice(
-                    &rs.initial[3..12],
-                ));
+                self.variable(
+                    &item,
+                    name,
+                    make::real(3),
+                    &rs.initial[0..3],
+                    0.05,
+                    &mut reg,
+                )?;
+                let rot =
+                    crate::build::orthonormalize(&Matrix3::from_column_slice(&rs.initial[3..12]));
                 let name = format!("{} base rotation", rs.name);
                 self.variable(&item, name, make::so3(), rot.as_slice(), 0.1, &mut reg)?;
             }
@@ -367,7 +375,9 @@ impl<'s> Assembly<'s> {
                 hi[base + j] = e / unit;
             }
         }
-        self.b.add_constraint(f, &args, &lo, &hi).map_err(pb(&item))?;
+        self.b
+            .add_constraint(f, &args, &lo, &hi)
+            .map_err(pb(&item))?;
         Ok(())
     }
 

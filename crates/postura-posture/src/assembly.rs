@@ -123,10 +123,9 @@ impl PostureSpec {
                 continue;
             }
             let item = format!("robot '{}' collision", rs.name);
-            let opts = CollisionOptions {
-                skip_unusable_meshes: true,
-                ..CollisionOptions::default()
-            };
+            // Meshes that cannot be used are an error unless the model was loaded
+            // with CollisionMeshes::Skip.
+            let opts = CollisionOptions::default();
             let cm = CollisionModel::build(&rs.model, opts).map_err(robot_err(&item))?;
             rs.collision = Some(Arc::new(cm));
         }

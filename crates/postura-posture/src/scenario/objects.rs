@@ -57,9 +57,6 @@ pub(super) fn parse_object(
         f: format!("object[{i}] '{}'", o.name.get_ref()),
         at: o.kind.span().start,
     };
-    if let Some(field) = inapplicable_object_field(o) {
-        return obj.err(field, format!("does not apply to a {}", o.kind.get_ref()));
-    }
     let rotation = match o.rotation_wxyz {
         Some(q) => match quat(q) {
             Some(r) => r,

@@ -24,3 +24,33 @@ fi
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 cargo test --workspace
+
+# The Python package (python/tests, docs/python.md): a cached virtual environment with
+# maturin, pytest, numpy, Pinocchio (`pin`) and Ray; the package built from this
+# repository in the debug profile (it reuses the workspace build above) and its tests.
+# Skipped with a notice when Python or the package index is unavailable.
+python_venv="${POSTURA_PY_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/postura/python-venv}"
+python_pkgs=("maturin>=1.9.4,<2" pytest numpy pin ray)
+if ! command -v python3 >/dev/null 2>&1; then
+  echo "notice: python3 not found; the Python package tests are skipped"
+else
+  if ! "$python_venv/bin/python" -c "import maturin, pytest, numpy, pinocchio, ray" 2>/dev/null; then
+    (python3 -m venv "$python_venv" \
+      && timeout 900 "$python_venv/bin/pip" install --quiet --disable-pip-version-check "${python_pkgs[@]}") \
+      || echo "notice: could not set up the Python test environment (package index unreachable?)"
+  fi
+  if "$python_venv/bin/python" -c "import maturin, pytest, numpy, pinocchio, ray" 2>/dev/null; then
+    cargo build -p postura --quiet
+    MATURIN_PEP517_ARGS="--profile dev" "$python_venv/bin/pip" install --quiet --disable-pip-version-check \
+      --no-build-isolation --no-deps --force-reinstall .
+    rc=0
+    POSTURA_BIN="$PWD/target/debug/postura" "$python_venv/bin/python" -m pytest python/tests -q -p no:cacheprovider || rc=$?
+    if [ "$rc" -eq 5 ]; then
+      echo "notice: pytest collected no Python tests"
+    elif [ "$rc" -ne 0 ]; then
+      exit "$rc"
+    fi
+  else
+    echo "notice: the Python package tests are skipped (no test environment)"
+  fi
+fi

@@ -1,0 +1,530 @@
+//! `postura.Robot`: a robot model (URDF/SRDF) with forward kinematics, centre of mass,
+//! inverse statics (paper Alg. 1) and conversions to Pinocchio's configuration vector.
+use crate::convert::{floats, floats_n};
+use crate::error;
+use nalgebra::Vector3;
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
+use postura_robot::{load_robot, Data, ExternalWrench, JointKind, Model, RootKind};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// A robot model loaded from a URDF (with its SRDF for named postures and disabled
+/// collision pairs), with a free-flying base unless `fixed_base=True`.
+///
+/// Configurations `q` are Postura's vector for Python: `[x, y, z, qw, qx, qy, qz,
+/// joints...]` for a free-flying base (root link placement in the world, unit quaternion
+/// w, x, y, z; joints in `joint_names` order), the joints alone for a fixed base.
+/// Wrenches are exerted on the robot, in world coordinates (DESIGN.md): dicts with `link`,
+/// `point_world`, `force_world` and optionally `torque_world` (a pure couple).
+#[pyclass(module = "postura", frozen)]
+pub struct Robot {
+    model: Arc<Model>,
+    source: String,
+    /// Movable joints in Pinocchio's order (indices into `model.joints()`).
+    pin_order: Vec<usize>,
+}
+
+/// The movable joints in the order Pinocchio's URDF parser gives them: depth first from
+/// the root link, the children of a link visited in the byte order of their joint names
+/// (urdfdom keeps joints in a name-sorted map), fixed joints traversed but not counted.
+fn pinocchio_order(model: &Model) -> Vec<usize> {
+    let n_links = model.links().len();
+    // children[link] = (joint name, child link), fixed joints included
+    let mut children: Vec<Vec<(&str, usize)>> = vec![Vec::new(); n_links];
+    for info in model.joints() {
+        children[info.parent_link].push((&info.name, info.child_link));
+    }
+    for f in model.fixed_joints() {
+        children[f.parent_link].push((&f.name, f.child_link));
+    }
+    for c in &mut children {
+        c.sort_by(|a, b| a.0.cmp(b.0));
+    }
+    let mut order = Vec::with_capacity(model.joints().len());
+    let mut stack: Vec<usize> = (0..n_links)
+        .filter(|&l| model.links()[l].parent_joint.is_none())
+        .collect();
+    stack.reverse();
+    while let Some(l) = stack.pop() {
+        for &(_, child) in children[l].iter().rev() {
+            stack.push(child);
+        }
+        // Pre-order: the joint into `l` is recorded when `l` is visited.
+        if let Some(name) = &model.links()[l].parent_joint {
+            if let Ok(j) = model.joint_index(name) {
+                order.push(j);
+            }
+        }
+    }
+    order
+}
+
+impl Robot {
+    fn wrap(model: Model, source: String) -> Robot {
+        let pin_order = pinocchio_order(&model);
+        Robot {
+            model: Arc::new(model),
+            source,
+            pin_order,
+        }
+    }
+
+    fn n_python_q(&self) -> usize {
+        self.model.joints().len() + if self.model.is_free_flyer() { 7 } else { 0 }
+    }
+
+    /// The model's configuration (R^3 × SO(3) × R^n representation) from a Python `q`.
+    fn repr_of(&self, q: &[f64]) -> PyResult<Vec<f64>> {
+        let n = self.n_python_q();
+        if q.len() != n {
+            return Err(error(format!(
+                "q: expected {n} numbers ({}{} joints), got {}",
+                if self.model.is_free_flyer() {
+                    "7 for the base + "
+                } else {
+                    ""
+                },
+                self.model.joints().len(),
+                q.len()
+            )));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(error(format!("q[{i}]: must be finite, got {}", q[i])));
+        }
+        let m = &self.model;
+        let (t, r, joints) = if m.is_free_flyer() {
+            ([q[0], q[1], q[2]], [q[3], q[4], q[5], q[6]], &q[7..])
+        } else {
+            ([0.0; 3], [1.0, 0.0, 0.0, 0.0], q)
+        };
+        let named: Vec<(String, f64)> = m
+            .joints()
+            .iter()
+            .zip(joints)
+            .map(|(j, v)| (j.name.clone(), *v))
+            .collect();
+        m.configuration_from_named(t, r, &named).map_err(error)
+    }
+
+    fn data_at(&self, q: &Bound<'_, PyAny>) -> PyResult<Data> {
+        let x = self.repr_of(&floats(q, "q")?)?;
+        let mut data = Data::new(&self.model);
+        self.model
+            .forward_kinematics(&mut data, &x)
+            .map_err(error)?;
+        Ok(data)
+    }
+
+    fn order(&self, joint_names: Option<Vec<String>>) -> PyResult<Vec<usize>> {
+        match joint_names {
+            None => Ok(self.pin_order.clone()),
+            Some(names) => {
+                let n = self.model.joints().len();
+                if names.len() != n {
+                    return Err(error(format!(
+                        "joint_names: expected the {n} movable joints, got {} names",
+                        names.len()
+                    )));
+                }
+                names
+                    .iter()
+                    .map(|s| self.model.joint_index(s).map_err(error))
+                    .collect()
+            }
+        }
+    }
+
+    /// Pinocchio's vector of a Python `q` (see `to_pinocchio_q`).
+    pub(crate) fn pinocchio_q_of<'py>(
+        &self,
+        py: Python<'py>,
+        q: &[f64],
+        joint_names: Option<Vec<String>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.repr_of(q)?;
+        let order = self.order(joint_names)?;
+        let free = self.model.is_free_flyer();
+        let joints = if free { &q[7..] } else { q };
+        let mut out = Vec::with_capacity(q.len() + 4);
+        if free {
+            let n = (q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6]).sqrt();
+            out.extend_from_slice(&q[..3]);
+            out.extend_from_slice(&[q[4] / n, q[5] / n, q[6] / n, q[3] / n]);
+        }
+        for j in order {
+            let v = joints[j];
+            if self.model.joints()[j].kind == JointKind::Continuous {
+                out.extend_from_slice(&[v.cos(), v.sin()]);
+            } else {
+                out.push(v);
+            }
+        }
+        Ok(PyArray1::from_vec(py, out))
+    }
+}
+
+#[pymethods]
+impl Robot {
+    /// Loads a URDF (`srdf`: optional SRDF file; `fixed_base`: attach the root link to the
+    /// world instead of a free-flyer). `path` may be `"builtin:humanoid"`.
+    #[staticmethod]
+    #[pyo3(signature = (path, srdf=None, fixed_base=false))]
+    fn from_urdf(path: PathBuf, srdf: Option<PathBuf>, fixed_base: bool) -> PyResult<Self> {
+        let spec = path.to_string_lossy().into_owned();
+        let root = if fixed_base {
+            RootKind::Fixed
+        } else {
+            RootKind::FreeFlyer
+        };
+        let model = load_robot(&spec, srdf.as_deref(), root).map_err(error)?;
+        Ok(Self::wrap(model, spec))
+    }
+
+    /// The built-in humanoid of the default scenario.
+    #[staticmethod]
+    #[pyo3(signature = (fixed_base=false))]
+    fn builtin_humanoid(fixed_base: bool) -> PyResult<Self> {
+        Self::from_urdf(PathBuf::from("builtin:humanoid"), None, fixed_base)
+    }
+
+    /// The model's name (URDF robot name).
+    #[getter]
+    fn name(&self) -> String {
+        self.model.name().to_string()
+    }
+    /// The URDF path as given.
+    #[getter]
+    fn urdf(&self) -> String {
+        self.source.clone()
+    }
+    /// True for a free-flying base.
+    #[getter]
+    fn free_flyer(&self) -> bool {
+        self.model.is_free_flyer()
+    }
+    /// Length of `q` (7 + joints for a free-flyer).
+    #[getter]
+    fn nq(&self) -> usize {
+        self.n_python_q()
+    }
+    /// Degrees of freedom (6 + joints for a free-flyer).
+    #[getter]
+    fn nv(&self) -> usize {
+        self.model.nv()
+    }
+    /// Total mass (kg).
+    #[getter]
+    fn mass(&self) -> f64 {
+        self.model.total_mass()
+    }
+    /// Movable joints, in the order of `q`.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.model.joints().iter().map(|j| j.name.clone()).collect()
+    }
+    /// Links, in model order.
+    #[getter]
+    fn link_names(&self) -> Vec<String> {
+        self.model.links().iter().map(|l| l.name.clone()).collect()
+    }
+    /// Lower position limits, joint order (−inf for continuous joints).
+    #[getter]
+    fn lower<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.model.joint_limits().0)
+    }
+    /// Upper position limits, joint order.
+    #[getter]
+    fn upper<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.model.joint_limits().1)
+    }
+    /// Effort limits (N·m or N), joint order (inf where the URDF gives none).
+    #[getter]
+    fn effort<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.model.effort_limits())
+    }
+    /// Limits by joint name: `{name: (lower, upper, effort, velocity)}`.
+    #[getter]
+    fn joint_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for j in self.model.joints() {
+            d.set_item(&j.name, (j.lower, j.upper, j.effort, j.velocity))?;
+        }
+        Ok(d)
+    }
+    /// Names of the SRDF postures (group states).
+    #[getter]
+    fn reference_postures(&self) -> Vec<String> {
+        self.model
+            .reference_postures()
+            .map(|(n, _)| n.to_string())
+            .collect()
+    }
+    /// Movable joints in the order of Pinocchio's configuration vector for this URDF.
+    #[getter]
+    fn pinocchio_joint_names(&self) -> Vec<String> {
+        self.pin_order
+            .iter()
+            .map(|&j| self.model.joints()[j].name.clone())
+            .collect()
+    }
+
+    /// A configuration `q` from a base placement and joint values by name (joints not
+    /// named take their neutral value: 0 clamped into the limits).
+    #[pyo3(signature = (translation=None, rotation_wxyz=None, joints=None))]
+    fn configuration<'py>(
+        &self,
+        py: Python<'py>,
+        translation: Option<&Bound<'py, PyAny>>,
+        rotation_wxyz: Option<&Bound<'py, PyAny>>,
+        joints: Option<&Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let t = translation
+            .map(|t| floats_n::<3>(t, "translation"))
+            .transpose()?
+            .unwrap_or([0.0; 3]);
+        let r = rotation_wxyz
+            .map(|r| floats_n::<4>(r, "rotation_wxyz"))
+            .transpose()?
+            .unwrap_or([1.0, 0.0, 0.0, 0.0]);
+        let mut named: Vec<(String, f64)> = Vec::new();
+        if let Some(d) = joints {
+            for (k, v) in d.iter() {
+                let name: String = k
+                    .extract()
+                    .map_err(|_| error("joints: keys must be joint names"))?;
+                let value: f64 = v
+                    .extract()
+                    .map_err(|_| error(format!("joints['{name}']: expected a number")))?;
+                named.push((name, value));
+            }
+        }
+        let x = self
+            .model
+            .configuration_from_named(t, r, &named)
+            .map_err(error)?;
+        Ok(PyArray1::from_vec(py, self.python_q_of(&x)))
+    }
+
+    /// The neutral configuration (identity base, joints at 0 clamped into their limits).
+    fn neutral<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.python_q_of(&self.model.neutral_configuration()))
+    }
+
+    /// A named SRDF posture (e.g. `"half_sitting"`) as `q`.
+    fn reference_posture<'py>(
+        &self,
+        py: Python<'py>,
+        name: &str,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = self.model.reference_posture(name).ok_or_else(|| {
+            error(format!(
+                "reference posture '{name}' not in the SRDF (known: {})",
+                self.reference_postures().join(", ")
+            ))
+        })?;
+        Ok(PyArray1::from_vec(py, self.python_q_of(x)))
+    }
+
+    /// World placement of every link at `q`: `{link: 4×4 homogeneous matrix}` (rotation
+    /// link → world, translation of the link frame origin).
+    fn forward_kinematics<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let data = self.data_at(q)?;
+        let d = PyDict::new(py);
+        for (i, l) in self.model.links().iter().enumerate() {
+            let (r, p) = self.model.link_placement(&data, i);
+            let mut m = Array2::<f64>::eye(4);
+            for a in 0..3 {
+                for b in 0..3 {
+                    m[(a, b)] = r[(a, b)];
+                }
+                m[(a, 3)] = p[a];
+            }
+            d.set_item(&l.name, m.into_pyarray(py))?;
+        }
+        Ok(d)
+    }
+
+    /// Centre of mass (world) at `q`.
+    fn com<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let mut data = self.data_at(q)?;
+        let c = self.model.center_of_mass(&mut data).map_err(error)?;
+        Ok(PyArray1::from_slice(py, c.as_slice()))
+    }
+
+    /// Static joint torques `g(q) − Jᵀ w` (paper Alg. 1) balancing gravity and the given
+    /// external wrenches (exerted on the robot, world; see the class documentation), one
+    /// per joint in `joint_names` order. With `base=True`, returns `(torques, base)` where
+    /// `base` is the residual base wrench (6; zero at static equilibrium, eq. 6).
+    #[pyo3(signature = (q, wrenches=None, base=false))]
+    fn static_torques<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        wrenches: Option<&Bound<'py, PyAny>>,
+        base: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let mut data = self.data_at(q)?;
+        let mut ext = Vec::new();
+        if let Some(ws) = wrenches.filter(|w| !w.is_none()) {
+            for (i, w) in ws.try_iter()?.enumerate() {
+                ext.push(self.wrench(&data, &w?, i)?);
+            }
+        }
+        let tau = self
+            .model
+            .static_torques(&mut data, &ext)
+            .map_err(error)?
+            .to_vec();
+        let b = self.model.base_nv();
+        let joints = PyArray1::from_slice(py, &tau[b..]);
+        if base {
+            let bw = PyArray1::from_slice(py, &tau[..b]);
+            Ok(PyTuple::new(py, [joints.into_any(), bw.into_any()])?.into_any())
+        } else {
+            Ok(joints.into_any())
+        }
+    }
+
+    /// Pinocchio's configuration vector of `q` for the same URDF loaded with a
+    /// free-flyer (`pin.buildModelFromUrdf(path, pin.JointModelFreeFlyer())`): base
+    /// translation, quaternion x, y, z, w, then the joints in Pinocchio's order
+    /// (`pinocchio_joint_names`, or `joint_names` given, e.g. `list(model.names)[2:]`);
+    /// a continuous joint takes two numbers (cos θ, sin θ) as in Pinocchio.
+    #[pyo3(signature = (q, joint_names=None))]
+    fn to_pinocchio_q<'py>(
+        &self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        joint_names: Option<Vec<String>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.pinocchio_q_of(py, &floats(q, "q")?, joint_names)
+    }
+
+    /// The inverse of `to_pinocchio_q`: Postura's `q` from Pinocchio's vector.
+    #[pyo3(signature = (q_pinocchio, joint_names=None))]
+    fn from_pinocchio_q<'py>(
+        &self,
+        py: Python<'py>,
+        q_pinocchio: &Bound<'py, PyAny>,
+        joint_names: Option<Vec<String>>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let qp = floats(q_pinocchio, "q_pinocchio")?;
+        let order = self.order(joint_names)?;
+        let free = self.model.is_free_flyer();
+        let want = (if free { 7 } else { 0 })
+            + order
+                .iter()
+                .map(|&j| 1 + usize::from(self.model.joints()[j].kind == JointKind::Continuous))
+                .sum::<usize>();
+        if qp.len() != want {
+            return Err(error(format!(
+                "q_pinocchio: expected {want} numbers, got {}",
+                qp.len()
+            )));
+        }
+        let mut q = vec![0.0; self.n_python_q()];
+        let mut k = 0;
+        if free {
+            q[..3].copy_from_slice(&qp[..3]);
+            q[3..7].copy_from_slice(&[qp[6], qp[3], qp[4], qp[5]]);
+            k = 7;
+        }
+        let off = if free { 7 } else { 0 };
+        for j in order {
+            if self.model.joints()[j].kind == JointKind::Continuous {
+                q[off + j] = qp[k + 1].atan2(qp[k]);
+                k += 2;
+            } else {
+                q[off + j] = qp[k];
+                k += 1;
+            }
+        }
+        self.repr_of(&q)?;
+        Ok(PyArray1::from_vec(py, q))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Robot({:?}: {} joints, {} links, {:.2} kg, {})",
+            self.model.name(),
+            self.model.joints().len(),
+            self.model.links().len(),
+            self.model.total_mass(),
+            if self.model.is_free_flyer() {
+                "free-flyer"
+            } else {
+                "fixed base"
+            }
+        )
+    }
+}
+
+impl Robot {
+    /// Python `q` of a model configuration (rotation matrix → quaternion w, x, y, z).
+    fn python_q_of(&self, x: &[f64]) -> Vec<f64> {
+        let m = &self.model;
+        let mut q = Vec::with_capacity(self.n_python_q());
+        if m.is_free_flyer() {
+            let r = nalgebra::Matrix3::from_column_slice(&x[3..12]);
+            let uq = nalgebra::UnitQuaternion::from_rotation_matrix(
+                &nalgebra::Rotation3::from_matrix_unchecked(r),
+            );
+            q.extend_from_slice(&x[..3]);
+            q.extend_from_slice(&[uq.w, uq.i, uq.j, uq.k]);
+        }
+        q.extend_from_slice(&x[m.base_repr()..]);
+        q
+    }
+
+    /// An external wrench from a dict (`wrenches[i]` in errors).
+    fn wrench(&self, data: &Data, w: &Bound<'_, PyAny>, i: usize) -> PyResult<ExternalWrench> {
+        let d = w
+            .cast::<PyDict>()
+            .map_err(|_| error(format!("wrenches[{i}]: expected a dict with link, point_world, force_world[, torque_world]")))?;
+        for k in d.keys() {
+            let k: String = k.extract()?;
+            if !["link", "point_world", "force_world", "torque_world"].contains(&k.as_str()) {
+                return Err(error(format!(
+                    "wrenches[{i}]: unknown key '{k}' (link, point_world, force_world, torque_world)"
+                )));
+            }
+        }
+        let get = |k: &str| {
+            d.get_item(k)?
+                .ok_or_else(|| error(format!("wrenches[{i}]: missing '{k}'")))
+        };
+        let link: String = get("link")?
+            .extract()
+            .map_err(|_| error(format!("wrenches[{i}].link: expected a link name")))?;
+        let li = self
+            .model
+            .link_index(&link)
+            .map_err(|e| error(format!("wrenches[{i}]: {e}")))?;
+        let p = floats_n::<3>(&get("point_world")?, &format!("wrenches[{i}].point_world"))?;
+        let f = floats_n::<3>(&get("force_world")?, &format!("wrenches[{i}].force_world"))?;
+        let c = match d.get_item("torque_world")? {
+            Some(t) => floats_n::<3>(&t, &format!("wrenches[{i}].torque_world"))?,
+            None => [0.0; 3],
+        };
+        ExternalWrench::from_world_point(
+            &self.model,
+            data,
+            li,
+            Vector3::from(p),
+            Vector3::from(f),
+            Vector3::from(c),
+        )
+        .map_err(|e| error(format!("wrenches[{i}]: {e}")))
+    }
+}

@@ -40,7 +40,7 @@ def test_missing_file_names_the_file(tmp_path):
 def test_nan_target_names_the_field():
     s = postura.Scenario()
     s.add_task(type="position", link="head", target=[0.0, math.nan, 1.2])
-    with pytest.raises(postura.Error, match=r"task\[0\].*target: must be finite"):
+    with pytest.raises(postura.Error, match=r"task\[0\]\.target\[1\]: must be a number, got NaN"):
         postura.solve(s)
 
 

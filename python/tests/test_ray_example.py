@@ -29,4 +29,6 @@ def test_ray_batch_on_two_local_workers(repo, tmp_path):
     for r, l in zip(results, local):
         assert r["status"] == l["status"] == "converged"
         assert r["iterations"] == l["iterations"]
-        assert r["robots"][0]["joints"] == l["robots"][0]["joints"]
+        # Another process: the same iterates up to rounding (1e-15 seen), not bitwise.
+        for name, v in l["robots"][0]["joints"].items():
+            assert abs(r["robots"][0]["joints"][name] - v) <= 1e-12, name

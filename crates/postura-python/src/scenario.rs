@@ -75,6 +75,38 @@ impl State {
         &mut self.table
     }
 
+    /// Fails on the first NaN in the scenario, naming its key path: no field takes NaN,
+    /// and the reader does not check every one (task targets among them).
+    fn check_nan(&self) -> PyResult<()> {
+        fn walk(v: &Value, path: &str) -> Option<String> {
+            match v {
+                Value::Float(f) if f.is_nan() => Some(path.to_string()),
+                Value::Array(a) => a
+                    .iter()
+                    .enumerate()
+                    .find_map(|(i, x)| walk(x, &format!("{path}[{i}]"))),
+                Value::Table(t) => t.iter().find_map(|(k, x)| {
+                    walk(
+                        x,
+                        &if path.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{path}.{k}")
+                        },
+                    )
+                }),
+                _ => None,
+            }
+        }
+        match walk(&Value::Table(self.table.clone()), "") {
+            Some(p) => Err(error(format!(
+                "{}: {p}: must be a number, got NaN",
+                self.file
+            ))),
+            None => Ok(()),
+        }
+    }
+
     /// The text and name the reader gets: the original while unedited.
     fn source_text(&self, solver: Option<&Table>) -> PyResult<(String, String)> {
         if let (Some(t), None) = (&self.text, solver) {
@@ -180,6 +212,7 @@ impl Scenario {
         if let (Some(p), None) = (&st.parsed, solver) {
             return Ok(SpecSource::Parsed(Box::new(p.clone())));
         }
+        st.check_nan()?;
         let (text, file) = st.source_text(solver)?;
         Ok(SpecSource::Text {
             text,

@@ -1,4 +1,4 @@
-//! The posture generator's evaluation of the paper (Sec. VI-B, Fig. 9, Table I; issue 8):
+//! The posture generator's evaluation of the paper (Sec. VI-B, Fig. 9, Table I):
 //! feasible multi-contact problems generated from random configurations, solved from
 //! starting points increasingly close to a known solution, with every Hessian option.
 //!
@@ -55,8 +55,8 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_posture::{
-    ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem, PostureSpec,
-    RobotSpec, Support, WrenchModel,
+    ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem,
+    PostureSettings, PostureSpec, RobotSpec, Support, WrenchModel,
 };
 use postura_robot::{load_robot, CollisionModel, CollisionOptions, Data, Model, RootKind};
 use postura_sqp::{FallbackSolver, HessianMode, HessianUpdate, SqpSettings, SqpSolver, Status};
@@ -265,14 +265,9 @@ impl BenchRobot {
                 return Err(invalid(f, format!("half extents must be > 0, got {s:?}")));
             }
         }
-        let collision = CollisionModel::build(
-            &model,
-            CollisionOptions {
-                skip_unusable_meshes: true,
-                ..CollisionOptions::default()
-            },
-        )
-        .map_err(err)?;
+        // A mesh that cannot be used is an error: the benchmark's self-collision rows
+        // must not shrink silently.
+        let collision = CollisionModel::build(&model, CollisionOptions::default()).map_err(err)?;
         let (reference, reference_name) = match model.reference_posture("half_sitting") {
             Some(x) => (x.to_vec(), "half_sitting".to_string()),
             None => (model.neutral_configuration(), "neutral".to_string()),
@@ -710,7 +705,7 @@ impl HessianVariant {
             restoration_hessian_update: self.update,
             restoration_hessian_mode: self.restoration_mode,
             record_log: false,
-            ..postura_posture::posture_solver_settings()
+            ..postura_posture::PostureSettings::solver_defaults()
         };
         if let Some(m) = max_iterations {
             s.max_iterations = m;
@@ -893,9 +888,12 @@ pub fn problem_spec(
         contacts,
         tasks: Vec::new(),
         costs,
-        settings,
         // The benchmark runs its own chains (`HessianOption`).
-        fallbacks: Vec::new(),
+        settings: PostureSettings {
+            solver: settings,
+            fallbacks: Vec::new(),
+            ..PostureSettings::default()
+        },
     })
 }
 

@@ -277,7 +277,7 @@ impl PostureSpec {
                 .map_err(pb(&item))?;
             b.set_typical_step(v, &vec![1.0; n]).map_err(pb(&item))?;
             if !torque_cost {
-                b.set_initial_curvature(v, &vec![FORCE_INITIAL_CURVATURE; n])
+                b.set_initial_curvature(v, &vec![spec.settings.force_initial_curvature; n])
                     .map_err(pb(&item))?;
             }
             force_vars.push(v);
@@ -406,10 +406,9 @@ impl PostureSpec {
             }
             let item = format!("robot '{}' collision", rs.name);
             if rs.collision.is_none() {
-                let opts = CollisionOptions {
-                    skip_unusable_meshes: true,
-                    ..CollisionOptions::default()
-                };
+                // Meshes that cannot be used are an error unless the model was loaded
+                // with CollisionMeshes::Skip.
+                let opts = CollisionOptions::default();
                 let cm = CollisionModel::build(&rs.model, opts).map_err(|source| {
                     PostureError::Robot {
                         item: item.clone(),
@@ -665,6 +664,18 @@ impl PostureSpec {
             }
         }
         let problem = b.build().map_err(pb("problem"))?;
+        // The solver's storage is dense: a problem beyond the memory budget is refused
+        // here, with its sizes and the memory it would need, instead of exhausting memory.
+        let n = postura_manifold::Manifold::tangent_size(problem.manifold());
+        postura_sqp::check_memory(
+            n,
+            problem.constraint_rows(),
+            postura_sqp::DEFAULT_MEMORY_BUDGET,
+        )
+        .map_err(|e| PostureError::Invalid {
+            item: "problem".into(),
+            message: e.to_string(),
+        })?;
         Ok(PostureProblem {
             spec,
             problem,
@@ -714,10 +725,7 @@ impl PostureProblem {
     /// A solver for the spec's settings followed by its fallbacks (reuse it across solves
     /// to keep its workspaces).
     pub fn fallback_solver(&self) -> FallbackSolver {
-        let attempts = std::iter::once(&self.spec.settings)
-            .chain(&self.spec.fallbacks)
-            .cloned()
-            .collect();
+        let attempts = self.spec.settings.attempts().cloned().collect();
         FallbackSolver::new(attempts).expect("the primary settings are always there")
     }
 

@@ -41,6 +41,7 @@ pub mod srdf;
 pub mod statics;
 mod stl;
 mod urdf;
+mod xml;
 
 pub use collision::{
     fit_capsule, shape_distance, CollisionModel, CollisionOptions, ConvexShape, DistanceResult,
@@ -49,12 +50,15 @@ pub use collision::{
 pub use error::RobotError;
 pub use kinematics::Data;
 pub use model::{
-    CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
-    LoadOptions, Model, RootKind,
+    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind,
+    LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};
 pub use stl::read_stl_vertices;
+
+/// The names of the built-in robots (`builtin:NAME`).
+pub const BUILTIN_ROBOTS: &[&str] = &["humanoid"];
 
 /// Loads a robot by name: `builtin:humanoid` or a URDF path (with the SRDF, if given).
 pub fn load_robot(
@@ -62,23 +66,81 @@ pub fn load_robot(
     srdf: Option<&std::path::Path>,
     root: RootKind,
 ) -> Result<Model, RobotError> {
-    if spec == "builtin:humanoid" {
-        return humanoid::model(root);
-    }
-    let mut opts = LoadOptions {
+    let opts = LoadOptions {
         root,
         ..LoadOptions::default()
     };
+    load_robot_with(spec, srdf, &opts)
+}
+
+/// Loads a robot by name with explicit options: `builtin:NAME` (one of
+/// [`BUILTIN_ROBOTS`]) or a URDF path. An SRDF file given here replaces the options'
+/// SRDF text and, for a built-in robot, its own SRDF.
+pub fn load_robot_with(
+    spec: &str,
+    srdf: Option<&std::path::Path>,
+    options: &LoadOptions,
+) -> Result<Model, RobotError> {
+    let mut opts = options.clone();
     if let Some(s) = srdf {
         opts = opts.with_srdf_file(s)?;
+    }
+    if let Some(name) = spec.strip_prefix("builtin:") {
+        return match name {
+            "humanoid" => {
+                if opts.srdf_xml.is_none() {
+                    opts.srdf_xml = Some(humanoid::srdf());
+                }
+                Model::from_urdf_str(&humanoid::urdf(), &opts)
+            }
+            _ => Err(RobotError::UnknownBuiltin {
+                name: name.to_string(),
+                known: BUILTIN_ROBOTS
+                    .iter()
+                    .map(|n| format!("builtin:{n}"))
+                    .collect(),
+            }),
+        };
     }
     Model::from_urdf_file(spec, &opts)
 }
 
-/// The shared-data directory: env var `POSTURA_SHARED`, else `<workspace>/../shared`.
+/// The shared-data directory (robots, reference data, benchmark instances): the env var
+/// `POSTURA_SHARED`, else `../shared` next to the repository. The one place that reads it.
 pub fn shared_dir() -> std::path::PathBuf {
     match std::env::var_os("POSTURA_SHARED") {
         Some(p) => p.into(),
         None => std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared")),
     }
+}
+
+/// Whether missing shared data must fail a test instead of skipping it: under CI (`CI` set)
+/// or when `POSTURA_SHARED` names the folder explicitly.
+pub fn shared_data_required() -> bool {
+    std::env::var_os("CI").is_some_and(|v| !v.is_empty())
+        || std::env::var_os("POSTURA_SHARED").is_some()
+}
+
+/// The path of `relative` inside the shared data, for tests and benchmarks that need it.
+///
+/// Returns `Some(path)` when it exists. When it does not, prints a notice and returns `None`
+/// so the caller skips, except when the data is required ([`shared_data_required`]): then
+/// it panics naming the missing path, so that a CI run without its data fails instead of
+/// passing on skipped tests.
+pub fn shared_data_for_tests(relative: &str) -> Option<std::path::PathBuf> {
+    let path = shared_dir().join(relative);
+    if path.exists() {
+        return Some(path);
+    }
+    if shared_data_required() {
+        panic!(
+            "shared data required (CI or POSTURA_SHARED set) but {} is missing",
+            path.display()
+        );
+    }
+    eprintln!(
+        "notice: skipping, shared data not found: {} (set POSTURA_SHARED)",
+        path.display()
+    );
+    None
 }

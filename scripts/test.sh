@@ -39,6 +39,7 @@ elif [ -n "$fuzz_seconds" ] || [ -x "$fuzz_bin" ]; then
   bash scripts/fuzz.sh smoke "${fuzz_seconds:-20}"
 else
   echo "notice: fuzzing skipped (targets not built: scripts/fuzz.sh build, or set POSTURA_FUZZ_SECONDS)"
+fi
 
 # The Python package (python/tests, docs/python.md): a cached virtual environment with
 # maturin, pytest, numpy, Pinocchio (`pin`) and Ray; the package built from this

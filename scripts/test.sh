@@ -57,7 +57,7 @@ else
   fi
   if "$python_venv/bin/python" -c "import maturin, pytest, numpy, pinocchio, ray" 2>/dev/null; then
     cargo build -p postura --quiet
-    MATURIN_PEP517_ARGS="--profile dev" "$python_venv/bin/pip" install --quiet --disable-pip-version-check \
+    PATH="$python_venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" "$python_venv/bin/pip" install --quiet --disable-pip-version-check \
       --no-build-isolation --no-deps --force-reinstall .
     rc=0
     POSTURA_BIN="$PWD/target/debug/postura" "$python_venv/bin/python" -m pytest python/tests -q -p no:cacheprovider || rc=$?

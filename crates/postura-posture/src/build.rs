@@ -10,6 +10,7 @@ use crate::features::FeatureGraph;
 use crate::solution::PostureSolution;
 use nalgebra::{Matrix3, Rotation3};
 use postura_sqp::{FallbackSolver, Problem, ProblemBuilder, SolveResult, SqpSolver, VariableId};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Variables of one robot in the problem.

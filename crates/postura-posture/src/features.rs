@@ -325,10 +325,10 @@ pub fn point_on_plane(
     half_extents: Option<[f64; 2]>,
 ) -> Result<Feature, PostureError> {
     let d = p - &s.origin();
-    let mut rows = vec![(d.dot(&s.z_axis()), 0.0, 0.0)];
+    let mut rows = vec![(d.dot(s.z_axis()), 0.0, 0.0)];
     if let Some([a, b]) = half_extents {
-        rows.push((d.dot(&s.x_axis()), -a, a));
-        rows.push((d.dot(&s.y_axis()), -b, b));
+        rows.push((d.dot(s.x_axis()), -a, a));
+        rows.push((d.dot(s.y_axis()), -b, b));
     }
     Feature::from_rows(s.context(), &rows)
 }
@@ -353,7 +353,7 @@ pub fn frame_target(
         if *on {
             let mut e = [0.0; 3];
             e[k] = 1.0;
-            rows.push((d.dot(&world.vector_along(e)), 0.0, 0.0));
+            rows.push((d.dot(world.vector_along(e)), 0.0, 0.0));
         }
     }
     if orientation {
@@ -382,9 +382,9 @@ pub fn gaze(camera: &Frame, target: &Point) -> Result<Feature, PostureError> {
     Feature::from_rows(
         camera.context(),
         &[
-            (d.dot(&camera.x_axis()), 0.0, 0.0),
-            (d.dot(&camera.y_axis()), 0.0, 0.0),
-            (d.dot(&camera.z_axis()), 0.0, f64::INFINITY),
+            (d.dot(camera.x_axis()), 0.0, 0.0),
+            (d.dot(camera.y_axis()), 0.0, 0.0),
+            (d.dot(camera.z_axis()), 0.0, f64::INFINITY),
         ],
     )
 }

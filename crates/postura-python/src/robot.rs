@@ -412,6 +412,8 @@ impl Robot {
     }
 
     /// The inverse of `to_pinocchio_q`: Postura's `q` from Pinocchio's vector.
+    // The Python name pairs with `to_pinocchio_q`; it needs the robot, hence `&self`.
+    #[allow(clippy::wrong_self_convention)]
     #[pyo3(signature = (q_pinocchio, joint_names=None))]
     fn from_pinocchio_q<'py>(
         &self,

@@ -733,7 +733,12 @@ impl Best {
     /// of the two residuals compared).
     fn keep(&mut self, e: &Engine, r: &Residuals) {
         let worse = |r: &Residuals| r.primal.max(r.dual);
-        if self.set && !(worse(r) < worse(&self.residuals)) {
+        if self.set
+            && !matches!(
+                worse(r).partial_cmp(&worse(&self.residuals)),
+                Some(std::cmp::Ordering::Less)
+            )
+        {
             return;
         }
         self.set = true;

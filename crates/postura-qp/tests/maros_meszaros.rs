@@ -36,7 +36,6 @@ fn problem_dir() -> Option<PathBuf> {
 
 /// A problem with its manifest entry.
 struct Problem {
-    name: String,
     qp: OwnedQp,
     /// The constant r of the objective.
     r: f64,
@@ -80,7 +79,6 @@ fn load(dir: &std::path::Path, name: &str) -> Problem {
         zu: vector(&inst["zu"], f64::INFINITY),
     };
     Problem {
-        name: name.to_string(),
         qp,
         r: entry["r"].as_f64().unwrap(),
         published: entry["published"].as_f64().unwrap(),

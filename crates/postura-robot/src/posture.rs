@@ -105,7 +105,7 @@ impl PostureFile {
     pub fn check(&self, model: &Model) -> Result<Vec<String>, RobotError> {
         if let Some(b) = &self.base {
             let n = b.rotation_wxyz.iter().map(|a| a * a).sum::<f64>().sqrt();
-            if !((n - 1.0).abs() <= QUATERNION_NORM_TOLERANCE) {
+            if (n - 1.0).abs().is_nan() || (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
                 return Err(RobotError::InvalidValue {
                     field: "base.rotation_wxyz (must be a unit quaternion)".into(),
                     value: format!("{:?} (norm {n})", b.rotation_wxyz),

@@ -628,6 +628,14 @@ impl Engine {
         self.run_impl(data, initial, tol)
     }
 
+    /// [`Engine::run`] without forced inlining: one copy for the rare paths (a fresh
+    /// factorization after a failed verification, the proximal-point iterations), whose
+    /// kernels still pick the AVX2 + FMA code at run time.
+    #[inline(never)]
+    pub fn run_cold(&mut self, data: &Data, initial: &[Act], tol: &Tol) -> Outcome {
+        self.run_impl(data, initial, tol)
+    }
+
     #[inline(always)]
     fn run_impl(&mut self, data: &Data, initial: &[Act], tol: &Tol) -> Outcome {
         let n = self.n;
@@ -650,7 +658,7 @@ impl Engine {
     /// linear term only (`data.g`): J and R stay valid, c = Jᵀ g is recomputed, the
     /// multipliers that turn negative are dropped and the dual iterations go on. Used by the
     /// proximal-point outer iterations, whose subproblems differ only in g.
-    #[inline(always)]
+    #[inline(never)]
     pub fn resume(&mut self, data: &Data, tol: &Tol) -> Outcome {
         let n = self.n;
         self.iterations = 0;

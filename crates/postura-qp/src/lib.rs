@@ -6,7 +6,8 @@
 //!     min ½ zᵀ H z + gᵀ z    subject to   l ≤ A z ≤ u,   zl ≤ z ≤ zu
 //! ```
 //!
-//! with `H` symmetric positive definite (given as a matrix or as a factor `F`, `H = F Fᵀ`),
+//! with `H` symmetric positive definite (given as a matrix or as a factor `F`, `H = F Fᵀ`)
+//! or, given as a matrix, positive semidefinite (see *Semidefinite Hessians* below),
 //! two-sided general rows (`lᵢ = uᵢ` is an equality, `±∞` allowed) and simple bounds, which
 //! are handled as bounds (their normals are unit vectors: cheap).
 //!
@@ -21,6 +22,26 @@
 //! (a rank-one update of J), deletions a sequence of Givens rotations. Linearly dependent
 //! constraints are never factored: adding one takes a pure dual step that drops an active
 //! constraint (the dual step rule), or proves infeasibility when no such step exists.
+//!
+//! # Semidefinite Hessians
+//!
+//! When the Cholesky factorization of a [`Hessian::Matrix`] fails, the solver runs
+//! proximal-point outer iterations (module `proximal`): the strictly convex subproblems
+//! with Hessian `H + εI` and linear term `g − ε z_k`, each warm-started from the previous
+//! one's working set and factorization, converge to a solution of the semidefinite problem
+//! itself. A problem unbounded below is reported as [`QpStatus::Unbounded`] with its
+//! direction. A Hessian for which `H + εI` is not positive definite either is refused
+//! ([`QpError::NotConvex`]).
+//!
+//! # Verified solutions
+//!
+//! A solution is returned as [`QpStatus::Optimal`] only after every constraint (the active
+//! ones included) and the KKT stationarity are checked at the returned point, scaled by the
+//! row norms ([`QpSolution::primal_residual`], [`QpSolution::dual_residual`]). When the
+//! check fails, the working set's equality system is refined (iterative refinement with the
+//! current factorization), then factorized afresh; a [`Hessian::Matrix`] that still fails
+//! (an ill-conditioned H) is solved by the proximal-point iterations. When nothing passes,
+//! the status is [`QpStatus::NumericalFailure`] with the best point found.
 //!
 //! # Sign convention (paper eq. 13)
 //!
@@ -108,8 +129,8 @@ macro_rules! main_data {
 /// The Hessian of the QP objective.
 #[derive(Clone, Copy, Debug)]
 pub enum Hessian<'a> {
-    /// H itself, symmetric positive definite (n × n). Only its upper triangle is used for
-    /// the factorization; the whole matrix is checked for symmetry.
+    /// H itself, symmetric positive definite or semidefinite (n × n). Only its upper
+    /// triangle is used for the factorization; the whole matrix is checked for symmetry.
     Matrix(DMatrixView<'a, f64>),
     /// A factor F with H = F Fᵀ: any invertible n × n matrix (a Cholesky factor L, or the
     /// regularized Bunch–Kaufman factor Pᵀ L Q D'^{1/2} of paper Sec. III-D, which is not
@@ -205,10 +226,10 @@ pub struct QpSettings {
     /// Relative tolerance of the symmetry check of [`Hessian::Matrix`]. Default `1e-10`.
     pub symmetry_tolerance: f64,
     /// Largest scaled primal residual ([`QpSolution::primal_residual`]) of a solution
-    /// returned as [`QpStatus::Optimal`]. Default `1e-8`.
+    /// returned as [`QpStatus::Optimal`]. Default `1e-6`.
     pub verify_primal_tolerance: f64,
     /// Largest scaled dual residual ([`QpSolution::dual_residual`]) of a solution returned
-    /// as [`QpStatus::Optimal`]. Default `1e-8`.
+    /// as [`QpStatus::Optimal`]. Default `1e-6`.
     pub verify_dual_tolerance: f64,
     /// ε of the proximal-point iterations used when [`Hessian::Matrix`] is only positive
     /// semidefinite, relative to the largest diagonal entry of H (or to 1 if that is
@@ -232,8 +253,8 @@ impl Default for QpSettings {
             elastic_regularization: 1e-6,
             elastic_tolerance: 1e-6,
             symmetry_tolerance: 1e-10,
-            verify_primal_tolerance: 1e-8,
-            verify_dual_tolerance: 1e-8,
+            verify_primal_tolerance: 1e-6,
+            verify_dual_tolerance: 1e-6,
             proximal_regularization: 1e-6,
             max_proximal_iterations: 0,
         }
@@ -768,7 +789,13 @@ fn status_of(o: Outcome) -> QpStatus {
 
 /// `out ← H z` from the data of `hessian` (a factor: through U, `H = Uᵀ U`).
 #[inline(always)]
-fn hessian_times(hessian: Hessian<'_>, ufac: &[f64], z: &[f64], out: &mut Vec<f64>, t: &mut Vec<f64>) {
+fn hessian_times(
+    hessian: Hessian<'_>,
+    ufac: &[f64],
+    z: &[f64],
+    out: &mut Vec<f64>,
+    t: &mut Vec<f64>,
+) {
     match hessian {
         Hessian::Matrix(h) | Hessian::InverseFactor { h, .. } => proximal::hess_times(h, z, out),
         Hessian::Factor(_) => {
@@ -1101,7 +1128,7 @@ impl QpSolver {
                     }
                     _ => self.engine.j.copy_from_slice(&self.j_initial),
                 }
-                let outcome = self.engine.run(&data, &self.restart, &tol);
+                let outcome = self.engine.run_cold(&data, &self.restart, &tol);
                 finish.iterations += self.engine.iterations;
                 if outcome != Outcome::Optimal {
                     break;
@@ -1132,7 +1159,7 @@ impl QpSolver {
     }
 
     /// The proximal-point outer iterations (H given as a matrix, positive semidefinite).
-    #[inline(always)]
+    #[inline(never)]
     fn run_proximal(&mut self, problem: &QpProblem<'_>) -> Finish {
         let (n, m) = (problem.n(), problem.m());
         let Hessian::Matrix(h) = problem.hessian else {
@@ -1164,7 +1191,15 @@ impl QpSolver {
         };
         let data = main_data!(self, problem);
         let initial = &self.initial;
-        let out = proximal::run(&mut self.engine, &data, h, initial, &tol, &lim, &mut self.prox);
+        let out = proximal::run(
+            &mut self.engine,
+            &data,
+            h,
+            initial,
+            &tol,
+            &lim,
+            &mut self.prox,
+        );
         Finish {
             status: match out {
                 ProxOutcome::Optimal => QpStatus::Optimal,

@@ -14,7 +14,8 @@
 //! Bemporad & Axehill 2022). At a subproblem's solution the multipliers satisfy the KKT
 //! conditions of the original problem up to a stationarity residual `ε (z_{k+1} − z_k)`;
 //! the outer iterations stop when the verified residuals of the original problem are within
-//! the tolerances.
+//! a thousandth of the tolerances (a point within the tolerances themselves is accepted when
+//! the iterates stop moving or a limit is reached).
 //!
 //! When the problem is unbounded, the steps `z_{k+1} − z_k` tend to a constant direction of
 //! zero curvature and decreasing cost along which every constraint stays satisfied; such a
@@ -68,10 +69,14 @@ pub(crate) struct ProxLimits {
     pub eps: f64,
     /// Outer iteration limit.
     pub max_outer: usize,
-    /// Verified tolerances on the original problem (primal, dual).
+    /// Verified tolerances on the original problem (primal, dual): a point within them is
+    /// accepted when the iterations stop making progress or reach a limit.
     pub primal: f64,
     pub dual: f64,
 }
+
+/// The outer iterations go on while the residuals exceed this fraction of the tolerances.
+const TARGET: f64 = 1e-3;
 
 /// `out ← H z` for the column-major H.
 #[inline(always)]
@@ -87,8 +92,9 @@ pub(crate) fn hess_times(h: DMatrixView<'_, f64>, z: &[f64], out: &mut Vec<f64>)
 }
 
 /// Runs the outer iterations on the original problem `data` with Hessian `h`; the engine's
-/// J is a factor of `(H + εI)⁻¹` and `initial` its first working set.
-#[inline(always)]
+/// J is a factor of `(H + εI)⁻¹` and `initial` its first working set. Not inlined: one
+/// copy (the kernels pick the AVX2 + FMA code at run time).
+#[inline(never)]
 pub(crate) fn run(
     engine: &mut Engine,
     data: &Data,
@@ -114,7 +120,7 @@ pub(crate) fn run(
         dual: f64::INFINITY,
     };
     let mut steady = 0usize;
-    let mut outcome = engine.run(&Data { g: &w.gk, ..*data }, initial, tol);
+    let mut outcome = engine.run_cold(&Data { g: &w.gk, ..*data }, initial, tol);
     loop {
         w.inner += engine.iterations;
         w.outer += 1;
@@ -126,7 +132,9 @@ pub(crate) fn run(
         }
         hess_times(h, &engine.z, &mut w.hz);
         w.residuals = engine.residuals(data, &w.hz);
-        if w.residuals.primal <= lim.primal && w.residuals.dual <= lim.dual {
+        let r = w.residuals;
+        let within = |f: f64| r.primal <= f * lim.primal && r.dual <= f * lim.dual;
+        if within(TARGET) {
             return ProxOutcome::Optimal;
         }
         if !w.residuals.dual.is_finite() {
@@ -151,8 +159,15 @@ pub(crate) fn run(
         if steady >= 3 && is_unbounded_ray(data, h, &w.step, &mut w.ray) {
             return ProxOutcome::Unbounded;
         }
-        if w.outer >= lim.max_outer || w.inner >= tol.max_iterations {
-            return ProxOutcome::MaxIterations;
+        let stalled = smax == 0.0;
+        if stalled || w.outer >= lim.max_outer || w.inner >= tol.max_iterations {
+            return if within(1.0) {
+                ProxOutcome::Optimal
+            } else if stalled {
+                ProxOutcome::NumericalFailure
+            } else {
+                ProxOutcome::MaxIterations
+            };
         }
         w.zk.copy_from_slice(&engine.z);
         for ((gk, g), z) in w.gk.iter_mut().zip(data.g).zip(&w.zk) {

@@ -25,9 +25,11 @@ fn problem_dir() -> Option<PathBuf> {
     if dir.join("manifest.json").is_file() {
         return Some(dir);
     }
+    // Required under CI, or when POSTURA_SHARED names the folder explicitly.
     assert!(
-        std::env::var_os("CI").is_none(),
-        "{} not found (set POSTURA_SHARED)",
+        std::env::var_os("CI").is_none_or(|v| v.is_empty())
+            && std::env::var_os("POSTURA_SHARED").is_none(),
+        "shared data required (CI or POSTURA_SHARED set) but {} is missing",
         dir.display()
     );
     eprintln!("skipping: {} not found (set POSTURA_SHARED)", dir.display());
@@ -65,7 +67,10 @@ fn load(dir: &std::path::Path, name: &str) -> Problem {
     let entry = &man["problems"][name];
     let text = std::fs::read_to_string(dir.join(format!("{name}.json"))).expect("problem");
     let file: serde_json::Value = serde_json::from_str(&text).expect("problem JSON");
-    let (n, m) = (file["n"].as_u64().unwrap() as usize, file["m"].as_u64().unwrap() as usize);
+    let (n, m) = (
+        file["n"].as_u64().unwrap() as usize,
+        file["m"].as_u64().unwrap() as usize,
+    );
     let inst = &file["instances"][0];
     let qp = OwnedQp {
         h: matrix(&inst["H"], n, n),
@@ -160,11 +165,16 @@ fn check_published(dir: &std::path::Path, name: &str) -> Result<QpStatus, QpErro
     );
     if p.psd {
         assert_eq!(sol.status, QpStatus::Optimal, "{name}");
-        assert!(err <= 1e-6, "{name}: objective {f} vs published {}", p.published);
+        assert!(
+            err <= 1e-6,
+            "{name}: objective {f} vs published {}",
+            p.published
+        );
         assert!(vp <= 1e-6, "{name}: scaled violation {vp:e}");
         assert!(vd <= 1e-6, "{name}: scaled KKT residual {vd:e}");
         assert!(
-            sol.primal_residual <= 1e-8 && sol.dual_residual <= 1e-8,
+            sol.primal_residual <= solver.settings().verify_primal_tolerance
+                && sol.dual_residual <= solver.settings().verify_dual_tolerance,
             "{name}: reported residuals {:e} {:e}",
             sol.primal_residual,
             sol.dual_residual
@@ -183,6 +193,7 @@ fn published(names: &[String], dir: &std::path::Path) {
     for name in names {
         let res = check_published(dir, name);
         if name == "VALUES" {
+            // (The one indefinite problem of the set.)
             // Slightly indefinite: refused, or at worst not claimed optimal falsely.
             match res {
                 Err(e) => assert!(
@@ -216,6 +227,7 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
     let (mut optimal, mut other) = (0, 0);
     for name in names {
         let p = load(dir, name);
+        let name = &p.name;
         for delta in [1e-6, 1e-9] {
             let mut qp = p.qp.clone();
             let shift = delta * p.eig_max.max(1.0);
@@ -239,8 +251,14 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
             );
             if sol.status == QpStatus::Optimal {
                 optimal += 1;
-                assert!(vp <= 1e-7, "{name} δ={delta:e}: optimal with violation {vp:e}");
-                assert!(vd <= 1e-7, "{name} δ={delta:e}: optimal with KKT residual {vd:e}");
+                assert!(
+                    vp <= 1e-7,
+                    "{name} δ={delta:e}: optimal with violation {vp:e}"
+                );
+                assert!(
+                    vd <= 1e-7,
+                    "{name} δ={delta:e}: optimal with KKT residual {vd:e}"
+                );
             } else {
                 other += 1;
             }

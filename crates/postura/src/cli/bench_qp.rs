@@ -3,7 +3,13 @@
 //!
 //! Instance files hold `{"n", "m", "instances": [{"H", "g", "A", "l", "u", "zl", "zu"}]}`
 //! for `min ½ zᵀHz + gᵀz  s.t.  l ≤ A z ≤ u,  zl ≤ z ≤ zu`, where `null` means infinite
-//! (−∞ in `l`/`zl`, +∞ in `u`/`zu`).
+//! (−∞ in `l`/`zl`, +∞ in `u`/`zu`). Each instance's size is read from its own fields
+//! (`g` gives n, `l` gives m), so the instances of a file may differ in size; the top-level
+//! `n` and `m` are optional and not used.
+//!
+//! The output line has the summary and, under `"per_instance"`, each instance's status
+//! (`"refused"` with the error when the solver or the reader rejects it: the other instances
+//! are still solved), time, objective, iterations and residuals.
 //!
 //! Timing: every instance is solved several times, the median per instance is taken, then
 //! the median over instances is reported. A timed solve is the whole `QpSolver::solve` call
@@ -113,8 +119,6 @@ pub enum InstanceFileError {
 
 #[derive(Deserialize)]
 struct FileJson {
-    n: usize,
-    m: usize,
     instances: Vec<InstanceJson>,
 }
 
@@ -131,69 +135,74 @@ struct InstanceJson {
     zu: Vec<Option<f64>>,
 }
 
-/// Parses an instance file given its text (`file` is used in error messages).
-pub fn parse_instances(file: &Path, text: &str) -> Result<Vec<QpInstance>, InstanceFileError> {
+/// An instance as read: the QP, or what is wrong with its fields.
+pub type InstanceRead = Result<QpInstance, InstanceFileError>;
+
+/// Parses an instance file given its text (`file` is used in error messages). A file that
+/// is not JSON of the expected shape is an error; an instance whose fields are inconsistent
+/// is returned as its own error, in its place, the other instances being kept.
+pub fn parse_instances(file: &Path, text: &str) -> Result<Vec<InstanceRead>, InstanceFileError> {
     let parsed: FileJson =
         serde_json::from_str(text).map_err(|source| InstanceFileError::Json {
             file: file.to_path_buf(),
             source,
         })?;
-    let (n, m) = (parsed.n, parsed.m);
-    let mut out = Vec::with_capacity(parsed.instances.len());
-    for (k, inst) in parsed.instances.into_iter().enumerate() {
-        let err = |field: &'static str, message: String| InstanceFileError::Field {
-            file: file.to_path_buf(),
-            instance: k,
-            field,
-            message,
-        };
-        let matrix = |field: &'static str, rows: &[Vec<f64>], nr: usize, nc: usize| {
-            if rows.len() != nr {
-                return Err(err(
-                    field,
-                    format!("expected {nr} rows, got {}", rows.len()),
-                ));
-            }
-            if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != nc) {
-                return Err(err(
-                    field,
-                    format!("row {i}: expected {nc} entries, got {}", r.len()),
-                ));
-            }
-            Ok(DMatrix::from_fn(nr, nc, |i, j| rows[i][j]))
-        };
-        let vector = |field: &'static str, v: &[Option<f64>], len: usize, inf: f64| {
-            if v.len() != len {
-                return Err(err(
-                    field,
-                    format!("expected {len} entries, got {}", v.len()),
-                ));
-            }
-            Ok(v.iter().map(|x| x.unwrap_or(inf)).collect::<Vec<f64>>())
-        };
-        let h = matrix("H", &inst.h, n, n)?;
-        let a = matrix("A", &inst.a, m, n)?;
-        if inst.g.len() != n {
+    Ok(parsed
+        .instances
+        .into_iter()
+        .enumerate()
+        .map(|(k, inst)| parse_instance(file, k, inst))
+        .collect())
+}
+
+/// One instance, its size read from `g` (n) and `l` (m).
+fn parse_instance(file: &Path, k: usize, inst: InstanceJson) -> InstanceRead {
+    let (n, m) = (inst.g.len(), inst.l.len());
+    let err = |field: &'static str, message: String| InstanceFileError::Field {
+        file: file.to_path_buf(),
+        instance: k,
+        field,
+        message,
+    };
+    let matrix = |field: &'static str, rows: &[Vec<f64>], nr: usize, nc: usize| {
+        if rows.len() != nr {
             return Err(err(
-                "g",
-                format!("expected {n} entries, got {}", inst.g.len()),
+                field,
+                format!("expected {nr} rows, got {}", rows.len()),
             ));
         }
-        out.push(QpInstance {
-            h,
-            g: inst.g,
-            a,
-            l: vector("l", &inst.l, m, f64::NEG_INFINITY)?,
-            u: vector("u", &inst.u, m, f64::INFINITY)?,
-            zl: vector("zl", &inst.zl, n, f64::NEG_INFINITY)?,
-            zu: vector("zu", &inst.zu, n, f64::INFINITY)?,
-        });
-    }
-    Ok(out)
+        if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != nc) {
+            return Err(err(
+                field,
+                format!("row {i}: expected {nc} entries, got {}", r.len()),
+            ));
+        }
+        Ok(DMatrix::from_fn(nr, nc, |i, j| rows[i][j]))
+    };
+    let vector = |field: &'static str, v: &[Option<f64>], len: usize, inf: f64| {
+        if v.len() != len {
+            return Err(err(
+                field,
+                format!("expected {len} entries, got {}", v.len()),
+            ));
+        }
+        Ok(v.iter().map(|x| x.unwrap_or(inf)).collect::<Vec<f64>>())
+    };
+    let h = matrix("H", &inst.h, n, n)?;
+    let a = matrix("A", &inst.a, m, n)?;
+    Ok(QpInstance {
+        h,
+        a,
+        l: vector("l", &inst.l, m, f64::NEG_INFINITY)?,
+        u: vector("u", &inst.u, m, f64::INFINITY)?,
+        zl: vector("zl", &inst.zl, n, f64::NEG_INFINITY)?,
+        zu: vector("zu", &inst.zu, n, f64::INFINITY)?,
+        g: inst.g,
+    })
 }
 
 /// Reads and parses an instance file.
-pub fn read_instances(file: &Path) -> Result<Vec<QpInstance>, InstanceFileError> {
+pub fn read_instances(file: &Path) -> Result<Vec<InstanceRead>, InstanceFileError> {
     let text = std::fs::read_to_string(file).map_err(|source| InstanceFileError::Io {
         file: file.to_path_buf(),
         source,
@@ -237,18 +246,33 @@ fn status_name(s: QpStatus) -> &'static str {
     match s {
         QpStatus::Optimal => "optimal",
         QpStatus::Infeasible => "infeasible",
+        QpStatus::Unbounded => "unbounded",
         QpStatus::MaxIterations => "max_iterations",
         QpStatus::NumericalFailure => "numerical_failure",
     }
 }
 
-/// Median time (s) of `reps` solves, the status, solution and KKT residual of the last one.
+/// The last solve of [`time_postura`].
+struct Timed {
+    time: f64,
+    status: QpStatus,
+    z: Vec<f64>,
+    active: ActiveSet,
+    kkt: f64,
+    objective: f64,
+    iterations: usize,
+    proximal_iterations: usize,
+    primal_residual: f64,
+    dual_residual: f64,
+}
+
+/// Median time (s) of `reps` solves, and the last one's result.
 fn time_postura(
     solver: &mut QpSolver,
     inst: &QpInstance,
     warm: Option<&ActiveSet>,
     reps: usize,
-) -> anyhow::Result<(f64, QpStatus, Vec<f64>, ActiveSet, f64)> {
+) -> anyhow::Result<Timed> {
     let p = inst.problem();
     let mut times = Vec::with_capacity(reps);
     for _ in 0..reps {
@@ -261,13 +285,27 @@ fn time_postura(
     let kkt = p
         .kkt_residuals(&sol.z, &sol.row_multipliers, &sol.bound_multipliers)?
         .max();
-    Ok((
-        median(&mut times),
-        sol.status,
-        sol.z.clone(),
-        sol.active_set.clone(),
+    Ok(Timed {
+        time: median(&mut times),
+        status: sol.status,
+        z: sol.z.clone(),
+        active: sol.active_set.clone(),
         kkt,
-    ))
+        objective: objective(inst, &sol.z),
+        iterations: sol.iterations,
+        proximal_iterations: sol.proximal_iterations,
+        primal_residual: sol.primal_residual,
+        dual_residual: sol.dual_residual,
+    })
+}
+
+/// A finite number as JSON, else `null`.
+fn num(v: f64) -> serde_json::Value {
+    if v.is_finite() {
+        v.into()
+    } else {
+        serde_json::Value::Null
+    }
 }
 
 /// Solves an instance with Clarabel (conversion included); returns (status, z).
@@ -352,115 +390,163 @@ fn objective(inst: &QpInstance, z: &[f64]) -> f64 {
 
 /// Runs the benchmark and prints one JSON line.
 pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
-    let instances = read_instances(&args.instances)?;
+    let read = read_instances(&args.instances)?;
     anyhow::ensure!(
-        !instances.is_empty(),
+        !read.is_empty(),
         "{}: no instances",
         args.instances.display()
     );
-    let n = instances[0].g.len();
-    let m = instances[0].l.len();
+    let sizes: Vec<(usize, usize)> = read
+        .iter()
+        .flatten()
+        .map(|i| (i.g.len(), i.l.len()))
+        .collect();
+    let largest = sizes.iter().map(|(n, m)| n * m).max().unwrap_or(0);
     let reps = if args.repeats > 0 {
         args.repeats
-    } else if n * m <= 10_000 {
+    } else if largest <= 10_000 {
         31
     } else {
         15
     };
     let mut solver = QpSolver::new(QpSettings::default());
-    // Warm-up (page faults, workspace growth).
-    solver.solve(&instances[0].problem(), None)?;
+    // Warm-up (page faults, workspace growth); a refusal shows again below.
+    if let Some(first) = read.iter().flatten().next() {
+        let _ = solver.solve(&first.problem(), None);
+    }
 
     let mut cold_times = vec![];
     let mut max_kkt = 0.0f64;
-    let mut statuses = vec![];
-    let mut solutions = vec![];
-    let mut active_sets = vec![];
+    let mut per_instance = vec![];
+    // The result of each instance (None: refused).
+    let mut results: Vec<Option<Timed>> = vec![];
     let mut optimal = 0;
-    for (k, inst) in instances.iter().enumerate() {
-        let (t, st, z, act, kkt) =
-            time_postura(&mut solver, inst, None, reps).with_context(|| format!("instance {k}"))?;
-        cold_times.push(t);
-        if st == QpStatus::Optimal {
+    for (k, inst) in read.iter().enumerate() {
+        let timed = match inst {
+            Ok(inst) => time_postura(&mut solver, inst, None, reps),
+            Err(e) => Err(anyhow::anyhow!("{e}")),
+        };
+        let t = match timed {
+            Ok(t) => t,
+            Err(e) => {
+                per_instance.push(serde_json::json!({
+                    "index": k, "status": "refused", "error": format!("{e:#}"),
+                }));
+                results.push(None);
+                continue;
+            }
+        };
+        cold_times.push(t.time);
+        if t.status == QpStatus::Optimal {
             optimal += 1;
-            max_kkt = max_kkt.max(kkt);
+            max_kkt = max_kkt.max(t.kkt);
         }
-        statuses.push(st);
-        solutions.push(z);
-        active_sets.push(act);
+        let (n, m) = (t.z.len(), read[k].as_ref().map_or(0, |i| i.l.len()));
+        per_instance.push(serde_json::json!({
+            "index": k, "n": n, "m": m, "status": status_name(t.status), "time_s": t.time,
+            "objective": num(t.objective), "iterations": t.iterations,
+            "proximal_iterations": t.proximal_iterations,
+            "primal_residual": num(t.primal_residual), "dual_residual": num(t.dual_residual),
+            "kkt_residual": num(t.kkt),
+        }));
+        results.push(Some(t));
     }
+    let same = |f: fn(&(usize, usize)) -> usize| {
+        let v: Vec<usize> = sizes.iter().map(f).collect();
+        match v.first() {
+            Some(&x) if v.iter().all(|&y| y == x) => serde_json::Value::from(x),
+            _ => serde_json::Value::Null,
+        }
+    };
     let mut out = serde_json::json!({
         "solver": "postura-qp",
-        "n": n,
-        "m": m,
-        "instances": instances.len(),
+        "n": same(|s| s.0),
+        "m": same(|s| s.1),
+        "instances": read.len(),
+        "refused": results.iter().filter(|r| r.is_none()).count(),
         "optimal": optimal,
-        "median_time_s": median(&mut cold_times.clone()),
+        "median_time_s": num(median(&mut cold_times.clone())),
         "max_kkt_residual": max_kkt,
         "repeats": reps,
     });
+    let solved = || {
+        read.iter()
+            .zip(&results)
+            .enumerate()
+            .filter_map(|(k, (i, r))| Some((k, i.as_ref().ok()?, r.as_ref()?)))
+    };
 
     if args.warm {
         let mut rng = ChaCha8Rng::seed_from_u64(20180101);
         let (mut warm_times, mut pcold_times, mut ratios) = (vec![], vec![], vec![]);
         let mut warm_kkt = 0.0f64;
-        for (k, inst) in instances.iter().enumerate() {
+        for (k, inst, res) in solved() {
             let pert = perturbed(inst, &mut rng);
-            let (tc, _, _, _, _) = time_postura(&mut solver, &pert, None, reps)?;
-            let (tw, st, _, _, kkt) = time_postura(&mut solver, &pert, Some(&active_sets[k]), reps)
-                .with_context(|| format!("instance {k} (warm)"))?;
-            if st == QpStatus::Optimal {
-                warm_kkt = warm_kkt.max(kkt);
+            let cold = time_postura(&mut solver, &pert, None, reps);
+            let warm = time_postura(&mut solver, &pert, Some(&res.active), reps);
+            let (Ok(cold), Ok(warm)) = (cold, warm) else {
+                per_instance[k]["warm_status"] = "refused".into();
+                continue;
+            };
+            if warm.status == QpStatus::Optimal {
+                warm_kkt = warm_kkt.max(warm.kkt);
             }
-            warm_times.push(tw);
-            pcold_times.push(tc);
-            ratios.push(tc / tw);
+            per_instance[k]["warm_status"] = status_name(warm.status).into();
+            warm_times.push(warm.time);
+            pcold_times.push(cold.time);
+            ratios.push(cold.time / warm.time);
         }
-        out["warm_median_time_s"] = median(&mut warm_times).into();
-        out["perturbed_cold_median_time_s"] = median(&mut pcold_times).into();
-        out["warm_speedup_median"] = median(&mut ratios).into();
+        out["warm_median_time_s"] = num(median(&mut warm_times));
+        out["perturbed_cold_median_time_s"] = num(median(&mut pcold_times));
+        out["warm_speedup_median"] = num(median(&mut ratios));
         out["warm_max_kkt_residual"] = warm_kkt.into();
     }
 
     if args.clarabel_repeats > 0 {
         let (mut ctimes, mut ratios) = (vec![], vec![]);
         let mut max_obj_diff = 0.0f64;
-        for (k, inst) in instances.iter().enumerate() {
+        for (k, inst, res) in solved() {
             let mut t = vec![];
             let mut last = None;
             for _ in 0..args.clarabel_repeats {
                 let t0 = Instant::now();
-                let r = clarabel_solve(inst)?;
+                let r = clarabel_solve(inst).with_context(|| format!("instance {k}"))?;
                 t.push(t0.elapsed().as_secs_f64());
                 last = Some(r);
             }
             let tc = median(&mut t);
             ctimes.push(tc);
-            ratios.push(tc / cold_times[k]);
-            if let Some((SolverStatus::Solved, zc)) = last {
-                if statuses[k] == QpStatus::Optimal {
-                    let (f, fc) = (objective(inst, &solutions[k]), objective(inst, &zc));
-                    max_obj_diff = max_obj_diff.max((f - fc).abs() / (1.0 + fc.abs()));
+            ratios.push(tc / res.time);
+            per_instance[k]["clarabel_time_s"] = tc.into();
+            if let Some((st, zc)) = last {
+                per_instance[k]["clarabel_status"] = format!("{st:?}").into();
+                if st == SolverStatus::Solved && res.status == QpStatus::Optimal {
+                    let fc = objective(inst, &zc);
+                    per_instance[k]["clarabel_objective"] = num(fc);
+                    max_obj_diff = max_obj_diff.max((res.objective - fc).abs() / (1.0 + fc.abs()));
                 }
             }
         }
         let cmed = median(&mut ctimes);
-        out["clarabel_median_time_s"] = cmed.into();
+        out["clarabel_median_time_s"] = num(cmed);
         out["ratio_clarabel_over_postura"] =
-            (cmed / out["median_time_s"].as_f64().unwrap_or(f64::NAN)).into();
-        out["ratio_clarabel_over_postura_per_instance_median"] = median(&mut ratios).into();
+            num(cmed / out["median_time_s"].as_f64().unwrap_or(f64::NAN));
+        out["ratio_clarabel_over_postura_per_instance_median"] = num(median(&mut ratios));
         out["max_rel_objective_diff_vs_clarabel"] = max_obj_diff.into();
     }
 
     if let Some(path) = &args.solutions {
-        let list: Vec<serde_json::Value> = statuses
+        let list: Vec<serde_json::Value> = results
             .iter()
-            .zip(&solutions)
-            .map(|(s, z)| serde_json::json!({"status": status_name(*s), "z": z}))
+            .map(|r| match r {
+                Some(t) => serde_json::json!({"status": status_name(t.status), "z": t.z}),
+                None => serde_json::json!({"status": "refused", "z": []}),
+            })
             .collect();
         let text = serde_json::to_string(&serde_json::json!({ "instances": list }))?;
         std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
     }
+    out["per_instance"] = per_instance.into();
     println!("{out}");
     Ok(ExitCode::SUCCESS)
 }
@@ -474,7 +560,11 @@ mod tests {
         let f = Path::new("x.json");
         let good = r#"{"n":2,"m":1,"instances":[{"H":[[2,0],[0,2]],"g":[1,-1],"A":[[1,1]],
             "l":[null],"u":[1],"zl":[-1,null],"zu":[1,1]}]}"#;
-        let v = parse_instances(f, good).unwrap();
+        let v: Vec<QpInstance> = parse_instances(f, good)
+            .unwrap()
+            .into_iter()
+            .collect::<Result<_, _>>()
+            .unwrap();
         assert_eq!(v.len(), 1);
         assert_eq!(v[0].l[0], f64::NEG_INFINITY);
         assert_eq!(v[0].zl[1], f64::NEG_INFINITY);
@@ -485,17 +575,58 @@ mod tests {
             QpStatus::Optimal
         );
 
+        let first_err = |text: &str| match parse_instances(f, text) {
+            Ok(v) => v
+                .into_iter()
+                .find_map(Result::err)
+                .map(|e| e.to_string())
+                .unwrap_or_default(),
+            Err(e) => e.to_string(),
+        };
         let bad = good.replace(r#""zu":[1,1]"#, r#""zu":[1]"#);
-        let e = parse_instances(f, &bad).unwrap_err().to_string();
+        let e = first_err(&bad);
         assert!(
             e.contains("x.json") && e.contains("zu") && e.contains("instance 0"),
             "{e}"
         );
         let bad = good.replace(r#""A":[[1,1]]"#, r#""A":[[1]]"#);
-        let e = parse_instances(f, &bad).unwrap_err().to_string();
+        let e = first_err(&bad);
         assert!(e.contains("field A"), "{e}");
-        let e = parse_instances(f, "{").unwrap_err().to_string();
+        let e = first_err("{");
         assert!(e.contains("x.json"), "{e}");
+    }
+
+    #[test]
+    fn instances_of_different_sizes_and_a_refused_one() {
+        // A 2-variable instance, an indefinite 1-variable one (refused), a 3-variable one.
+        let text = r#"{"instances":[
+            {"H":[[2,0],[0,2]],"g":[1,-1],"A":[[1,1]],"l":[null],"u":[1],"zl":[-1,null],"zu":[1,1]},
+            {"H":[[-1]],"g":[0],"A":[],"l":[],"u":[],"zl":[-1],"zu":[1]},
+            {"H":[[1,0,0],[0,1,0],[0,0,0]],"g":[0,0,1],"A":[[0,0,1]],"l":[0],"u":[null],
+             "zl":[null,null,null],"zu":[null,null,null]}]}"#;
+        let dir = std::env::temp_dir().join(format!("postura-bench-qp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (file, sols) = (dir.join("mixed.json"), dir.join("solutions.json"));
+        std::fs::write(&file, text).unwrap();
+        let args = QpBenchArgs {
+            instances: file,
+            warm: true,
+            solutions: Some(sols.clone()),
+            repeats: 1,
+            clarabel_repeats: 1,
+        };
+        run(&args).expect("a refused instance does not abort the file");
+        let out: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&sols).unwrap()).unwrap();
+        let status: Vec<&str> = out["instances"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["status"].as_str().unwrap())
+            .collect();
+        assert_eq!(status, ["optimal", "refused", "optimal"]);
+        assert_eq!(out["instances"][2]["z"].as_array().unwrap().len(), 3);
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

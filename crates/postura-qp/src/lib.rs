@@ -754,7 +754,9 @@ impl Best {
     /// of the two residuals compared).
     fn keep(&mut self, e: &Engine, r: &Residuals) {
         let worse = |r: &Residuals| r.primal.max(r.dual);
-        if self.set && !(worse(r) < worse(&self.residuals)) {
+        let better =
+            worse(r).partial_cmp(&worse(&self.residuals)) == Some(std::cmp::Ordering::Less);
+        if self.set && !better {
             return;
         }
         self.set = true;

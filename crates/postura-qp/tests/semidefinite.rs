@@ -122,10 +122,10 @@ fn strictly_convex_solution_reports_residuals() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let p = random_qp(&mut rng, 12, 20, 2);
     let mut s = QpSolver::new(QpSettings::default());
+    let t = s.settings().clone();
     let sol = s.solve(&p.problem(), None).unwrap();
     assert_eq!(sol.status, QpStatus::Optimal);
     assert_eq!(sol.proximal_iterations, 0);
-    let t = s.settings();
     assert!(
         sol.primal_residual <= t.verify_primal_tolerance,
         "{}",

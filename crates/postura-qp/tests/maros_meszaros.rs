@@ -251,12 +251,15 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
             );
             if sol.status == QpStatus::Optimal {
                 optimal += 1;
+                // The solver's own tolerances, checked independently.
+                let t = solver.settings();
+                let (tp, td) = (t.verify_primal_tolerance, t.verify_dual_tolerance);
                 assert!(
-                    vp <= 1e-7,
+                    vp <= tp,
                     "{name} δ={delta:e}: optimal with violation {vp:e}"
                 );
                 assert!(
-                    vd <= 1e-7,
+                    vd <= td,
                     "{name} δ={delta:e}: optimal with KKT residual {vd:e}"
                 );
             } else {

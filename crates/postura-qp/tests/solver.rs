@@ -1029,13 +1029,8 @@ fn bad_inputs_are_errors() {
     h[(3, 3)] = -1.0;
     let mut p = qp.problem();
     p.hessian = Hessian::Matrix(h.as_view());
-    assert!(matches!(
-        run(&mut s, &p),
-        QpError::NotPositiveDefinite {
-            what: "hessian",
-            ..
-        }
-    ));
+    // Indefinite (not merely semidefinite): H + εI has no Cholesky factorization either.
+    assert!(matches!(run(&mut s, &p), QpError::NotConvex { .. }));
     let mut h = qp.h.clone();
     h[(0, 1)] += 1.0;
     let mut p = qp.problem();

@@ -25,9 +25,11 @@ fn problem_dir() -> Option<PathBuf> {
     if dir.join("manifest.json").is_file() {
         return Some(dir);
     }
+    // Required under CI, or when POSTURA_SHARED names the folder explicitly.
     assert!(
-        std::env::var_os("CI").is_none(),
-        "{} not found (set POSTURA_SHARED)",
+        std::env::var_os("CI").is_none_or(|v| v.is_empty())
+            && std::env::var_os("POSTURA_SHARED").is_none(),
+        "shared data required (CI or POSTURA_SHARED set) but {} is missing",
         dir.display()
     );
     eprintln!("skipping: {} not found (set POSTURA_SHARED)", dir.display());
@@ -36,6 +38,7 @@ fn problem_dir() -> Option<PathBuf> {
 
 /// A problem with its manifest entry.
 struct Problem {
+    name: String,
     qp: OwnedQp,
     /// The constant r of the objective.
     r: f64,
@@ -79,6 +82,7 @@ fn load(dir: &std::path::Path, name: &str) -> Problem {
         zu: vector(&inst["zu"], f64::INFINITY),
     };
     Problem {
+        name: name.to_string(),
         qp,
         r: entry["r"].as_f64().unwrap(),
         published: entry["published"].as_f64().unwrap(),
@@ -169,7 +173,8 @@ fn check_published(dir: &std::path::Path, name: &str) -> Result<QpStatus, QpErro
         assert!(vp <= 1e-6, "{name}: scaled violation {vp:e}");
         assert!(vd <= 1e-6, "{name}: scaled KKT residual {vd:e}");
         assert!(
-            sol.primal_residual <= 1e-8 && sol.dual_residual <= 1e-8,
+            sol.primal_residual <= solver.settings().verify_primal_tolerance
+                && sol.dual_residual <= solver.settings().verify_dual_tolerance,
             "{name}: reported residuals {:e} {:e}",
             sol.primal_residual,
             sol.dual_residual
@@ -188,6 +193,7 @@ fn published(names: &[String], dir: &std::path::Path) {
     for name in names {
         let res = check_published(dir, name);
         if name == "VALUES" {
+            // (The one indefinite problem of the set.)
             // Slightly indefinite: refused, or at worst not claimed optimal falsely.
             match res {
                 Err(e) => assert!(
@@ -221,6 +227,7 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
     let (mut optimal, mut other) = (0, 0);
     for name in names {
         let p = load(dir, name);
+        let name = &p.name;
         for delta in [1e-6, 1e-9] {
             let mut qp = p.qp.clone();
             let shift = delta * p.eig_max.max(1.0);
@@ -244,12 +251,15 @@ fn ill_conditioned(names: &[String], dir: &std::path::Path) {
             );
             if sol.status == QpStatus::Optimal {
                 optimal += 1;
+                // The solver's own tolerances, checked independently.
+                let t = solver.settings();
+                let (tp, td) = (t.verify_primal_tolerance, t.verify_dual_tolerance);
                 assert!(
-                    vp <= 1e-7,
+                    vp <= tp,
                     "{name} δ={delta:e}: optimal with violation {vp:e}"
                 );
                 assert!(
-                    vd <= 1e-7,
+                    vd <= td,
                     "{name} δ={delta:e}: optimal with KKT residual {vd:e}"
                 );
             } else {

@@ -54,7 +54,7 @@ const CASES: &[Case] = &[
     case(
         "solve {c}/scenario_nonfinite_target.toml --out {out}",
         2,
-        "scenario_nonfinite_target.toml:20",
+        "scenario_nonfinite_target.toml:19: task[0] (position).target",
     ),
     case(
         "solve {c}/scenario_radius_on_plane.toml --out {out}",

@@ -237,8 +237,13 @@ fn mesh(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
                     format!("{}: {e}", path.display()),
                 )
             })?;
-            postura_robot::read_stl_vertices(&bytes)
-                .or_else(|e| ctx.err(file.span().start, format!("{f}.file"), e))?
+            postura_robot::read_stl_vertices(&bytes).or_else(|e| {
+                ctx.err(
+                    file.span().start,
+                    format!("{f}.file"),
+                    format!("{}: {e}", path.display()),
+                )
+            })?
         }
         _ => {
             return obj.err(

@@ -117,12 +117,25 @@ pub enum InstanceFileError {
     },
 }
 
+/// An instance file: unknown keys are refused (a misspelt key would otherwise be ignored);
+/// `problem`, `source`, `n` and `m` describe the file and are not needed to read it.
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(dead_code)]
 struct FileJson {
+    #[serde(default)]
+    problem: Option<String>,
+    #[serde(default)]
+    source: Option<String>,
+    #[serde(default)]
+    n: Option<usize>,
+    #[serde(default)]
+    m: Option<usize>,
     instances: Vec<InstanceJson>,
 }
 
 #[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct InstanceJson {
     #[serde(rename = "H")]
     h: Vec<Vec<f64>>,

@@ -89,7 +89,14 @@ impl Solution {
         }
     }
     fn json(&self) -> &serde_json::Value {
-        self.json.get_or_init(|| self.sol.to_json())
+        self.json.get_or_init(|| {
+            // The same JSON as `postura solve --out`: the solution and its verification.
+            let mut json = self.sol.to_json();
+            let report =
+                postura_posture::verify(&self.sol, &postura_posture::VerifyTolerances::default());
+            json["verification"] = report.to_json();
+            json
+        })
     }
     fn first(&self) -> PyResult<&RobotPosture> {
         self.sol

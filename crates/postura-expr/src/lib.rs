@@ -56,6 +56,7 @@ pub mod expr;
 pub mod function;
 pub mod geometry;
 mod graph;
+mod rotation_log;
 mod tape;
 
 pub use error::ExprError;

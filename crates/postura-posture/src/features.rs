@@ -334,11 +334,10 @@ pub fn point_on_plane(
 }
 
 /// Frame F at a target frame T: the position rows `(O_F − O_T)·e_k = 0` on the selected
-/// world axes e_k; with `orientation`, the rows `½ Σ_i t_i × f_i = 0` (t_i, f_i the axes
-/// of T and F), whose Jacobian at the solution is the angular velocity's, and the row
-/// `Σ_i t_i·f_i = tr(R_Tᵀ R_F) ≥ 1`: the axis rows also vanish at the rotations by π
-/// about any axis (trace −1), which the trace row excludes (it keeps the rotation angle
-/// below 90°, where the axis rows vanish only at the target).
+/// world axes e_k and, with `orientation`, the rows `log(R_Tᵀ R_F) = 0`: the rotation
+/// vector of F in T, which vanishes only at the target orientation (no spurious zeros at
+/// the rotations by π, where residuals made of the axes' cross products vanish too), and
+/// whose Jacobian at the target is the angular velocity's, expressed in T.
 pub fn frame_target(
     f: &Frame,
     t: &Frame,
@@ -357,19 +356,15 @@ pub fn frame_target(
         }
     }
     if orientation {
-        let (fa, ta) = (
-            [f.x_axis(), f.y_axis(), f.z_axis()],
-            [t.x_axis(), t.y_axis(), t.z_axis()],
-        );
-        let e = &(&ta[0].cross(&fa[0]) + &ta[1].cross(&fa[1])) + &ta[2].cross(&fa[2]);
-        let e = 0.5 * &e;
-        let ew = e.coords_in(&world);
+        let log = f
+            .pose_in(t)
+            .rotation()
+            .log()
+            .map_err(|e| invalid("orientation target", e.to_string()))?;
         for k in 0..3 {
-            let ek = ew.element(k).expect("three coordinates");
+            let ek = log.element(k).expect("three coordinates");
             rows.push((ek, 0.0, 0.0));
         }
-        let trace = &(&ta[0].dot(&fa[0]) + &ta[1].dot(&fa[1])) + &ta[2].dot(&fa[2]);
-        rows.push((trace, 1.0, f64::INFINITY));
     }
     Feature::from_rows(ctx, &rows)
 }

@@ -1,7 +1,8 @@
 //! Features written on the geometric layer: a user feature composed only of frames and
 //! vectors ("the right gripper's z axis within 20° of the world's −z") solved on Talos
 //! with its derivatives checked by finite differences, and the orientation target's
-//! trace row keeping a start near the flipped orientation away from the flip.
+//! SO(3)-logarithm rows reaching the target from a start near the flipped orientation,
+//! where the axes' cross-product residual stops at the flip.
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use postura_expr::AsNode;
 use postura_manifold::{make, ManifoldRef};
@@ -130,7 +131,7 @@ fn a_feature_written_on_the_geometric_layer_solves_on_talos() {
 }
 
 /// The frame target's rows on a Talos link at a perturbed configuration: position,
-/// orientation and trace rows against finite differences.
+/// orientation (rotation logarithm) rows against finite differences.
 #[test]
 fn frame_target_rows_match_finite_differences() {
     let Some(root) = talos_root() else { return };
@@ -160,9 +161,10 @@ fn frame_target_rows_match_finite_differences() {
 }
 
 /// Solves `frame F = target` for a rotation variable started at the target rotated by
-/// 170° about x, with the frame target's rows (`trace`) or with the axis rows alone.
+/// 170° about x, with the frame target's rows (`log`) or with the axis rows
+/// ½ Σ t_i × f_i, which vanish at the target and at every rotation by π from it.
 /// Returns the final angle to the target in degrees.
-fn solve_orientation(trace: bool) -> f64 {
+fn solve_orientation(log: bool) -> f64 {
     let mut graph = FeatureGraph::new();
     let ctx = graph.context().clone();
     let mut b = ProblemBuilder::new();
@@ -182,7 +184,7 @@ fn solve_orientation(trace: bool) -> f64 {
             &Vector3::zeros(),
         ))
         .unwrap();
-    let feature = if trace {
+    let feature = if log {
         features::frame_target(&f, &t, [false; 3], true).unwrap()
     } else {
         // The axis rows ½ Σ t_i × f_i alone.
@@ -204,7 +206,6 @@ fn solve_orientation(trace: bool) -> f64 {
 }
 
 #[test]
-#[ignore = "fails: near the flip the trace row's linearization conflicts with the axis rows' and the SQP ends in restoration failure; an SO(3)-logarithm residual is the fix"]
 fn an_orientation_target_started_near_its_flip_reaches_the_target() {
     // The axis rows alone converge to the rotation by π, where they vanish too.
     let flipped = solve_orientation(false);
@@ -212,7 +213,7 @@ fn an_orientation_target_started_near_its_flip_reaches_the_target() {
         flipped > 179.0,
         "axis rows alone ended {flipped:.2}° from the target"
     );
-    // The trace row excludes it.
+    // The logarithm rows vanish only at the target.
     let angle = solve_orientation(true);
     assert!(
         angle < 1e-3,

@@ -188,8 +188,8 @@ fn humanoid_wall_verifies_and_perturbations_fail() {
     // Self-collision: a joint value within its limits that brings two shapes together.
     self_collision_is_caught(&sol);
 
-    // An orientation target met up to a rotation by π about its z axis: the model's
-    // residual ½ Σ r*ᵢ × rᵢ vanishes there, the true angle is π.
+    // An orientation target met up to a rotation by π about its z axis: a residual made
+    // of the axes' cross products, ½ Σ r*ᵢ × rᵢ, vanishes there; the true angle is π.
     let link = model.link_index("right_hand").unwrap();
     let mut data = postura_robot::Data::new(&model);
     model

@@ -23,7 +23,7 @@
 //!   pose is computed once per iterate for all the functions that use it).
 
 use crate::function::InputMode;
-use crate::graph::{Graph, Kind, NodeId, Op, VarKind};
+use crate::graph::{Graph, Kind, NodeId, Op, UserNode, VarKind};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 use postura_sqp::Args;
 use std::ops::Range;
@@ -540,111 +540,19 @@ impl Tape {
         let mut o = info[i].opd;
         let (nv, nj) = (n.vlen, n.drows);
         let one = |h: Hull| [h, h];
-        let copy = |a: Opd, o: Opd, nv: usize, nj: usize| Ins::Lin {
-            a,
-            sa: 1.0,
-            b: Opd {
-                h: [Hull::EMPTY; 2],
-                ..a
-            },
-            sb: 0.0,
-            o,
-            nv,
-            nj,
-        };
         let ins = match &n.op {
             Op::Constant => None,
             Op::Variable(v) => {
-                let vd = &g.vars[*v];
-                let c = col_of(*v);
-                let w = vd.tangent;
-                let mut sphere = None;
-                if n.drows > 0 {
-                    o.h = if vd.kind == VarKind::Pose {
-                        [
-                            Hull { lo: c, hi: c + 3 },
-                            Hull {
-                                lo: c + 3,
-                                hi: c + 6,
-                            },
-                        ]
-                    } else {
-                        one(Hull { lo: c, hi: c + w })
-                    };
-                    let (ht, hw, r) = match vd.kind {
-                        VarKind::Pose if w == 6 => (o.h[0], o.h[1], o.v + 3),
-                        VarKind::Rotation if w == 3 => (Hull::EMPTY, o.h[1], o.v),
-                        _ => (Hull::EMPTY, Hull::EMPTY, 0),
-                    };
-                    if vd.kind == VarKind::Sphere {
-                        sphere = Some(Ins::SphereLeaf { o, c });
-                    } else if hw.is_empty() {
-                        // Delta = tangent (R^n).
-                        for r in 0..n.drows {
-                            self.jac[o.j + (c + r) * o.ld + r] = 1.0;
-                        }
-                    } else {
-                        // [I 0; 0 R], the R block written on demand.
-                        form = Some(Form {
-                            base: Base::Var { t: ht, w: hw, r },
-                            alpha: 1.0,
-                            beta: 0.0,
-                            arm: 0,
-                        });
-                        pending = Pending::Own;
-                    }
-                }
-                self.loads.push(Load {
-                    arg: self.vars.binary_search(v).unwrap_or(0),
-                    src: n.val_off,
-                    dst: o.v,
-                    n: nv,
-                });
-                sphere
+                let (ins, f, p) = self.emit_variable(g, i, *v, &mut o, col_of);
+                form = f;
+                pending = p;
+                ins
             }
             Op::TfTranslation | Op::TfRotation | Op::Slice(_) => {
-                let a = ch[0];
-                let (dv, dj, h) = match n.op {
-                    Op::TfTranslation => (0, 0, a.h[0]),
-                    Op::TfRotation => (3, 3, a.h[1]),
-                    Op::Slice(s) => (s, s, a.h[0]),
-                    _ => unreachable!(),
-                };
-                let src = Opd {
-                    v: a.v + dv,
-                    j: a.j + dj,
-                    ld: a.ld,
-                    h: one(h),
-                };
-                if placed {
-                    o.h = one(h);
-                    Some(copy(src, o, nv, nj))
-                } else {
-                    o = src;
-                    None
-                }
+                self.emit_part(&n.op, ch[0], placed, &mut o, nv, nj)
             }
             Op::Stack(offsets) => {
-                let mut h = Hull::EMPTY;
-                let mut ins = Vec::new();
-                for (k, c) in n.children.iter().enumerate() {
-                    let a = ch[k];
-                    h = h.union(a.all());
-                    let cn = &g.nodes[c.0];
-                    let inplace = info[c.0].placed && a.v == o.v + offsets[k];
-                    if !inplace {
-                        let dst = Opd {
-                            v: o.v + offsets[k],
-                            j: o.j + offsets[k],
-                            ld: o.ld,
-                            h: one(a.all()),
-                        };
-                        ins.push(copy(a, dst, cn.vlen, cn.drows));
-                    }
-                }
-                o.h = one(h);
-                info[i].opd = o;
-                self.ins.extend(ins);
+                self.emit_stack(g, i, offsets, &ch, info, o);
                 return;
             }
             Op::Add | Op::Sub => {
@@ -751,64 +659,10 @@ impl Tape {
                 }
             }
             Op::TfFromParts => {
-                let (r, tr) = (ch[0], ch[1]);
-                o.h = [tr.all(), r.all()];
-                let ot = Opd {
-                    h: one(o.h[0]),
-                    ..o
-                };
-                let or = Opd {
-                    v: o.v + 3,
-                    j: o.j + 3,
-                    h: one(o.h[1]),
-                    ..o
-                };
-                self.ins.push(copy(tr, ot, 3, 3));
-                self.ins.push(copy(r, or, 9, 3));
-                info[i].opd = o;
+                self.emit_tf_from_parts(i, &ch, info, o);
                 return;
             }
-            Op::User(u) => {
-                let mut h = Hull::EMPTY;
-                let mut inputs = Vec::new();
-                let mut ranges = Vec::new();
-                let mut blocks = Vec::new();
-                for (k, c) in n.children.iter().enumerate() {
-                    let a = ch[k];
-                    let cn = &g.nodes[c.0];
-                    ranges.push(a.v..a.v + cn.vlen);
-                    match u.mode {
-                        InputMode::Delta => {
-                            h = h.union(a.all());
-                            inputs.push((a, cn.drows, u.cols[k].start));
-                        }
-                        InputMode::VariableTangent => {
-                            if let Op::Variable(v) = cn.op {
-                                let vd = &g.vars[v];
-                                let c0 = col_of(v);
-                                h = h.union(Hull {
-                                    lo: c0,
-                                    hi: c0 + vd.tangent,
-                                });
-                                blocks.push((u.cols[k].start, c0, vd.tangent));
-                            }
-                        }
-                    }
-                }
-                o.h = one(h);
-                let covered: usize = blocks.iter().map(|b| b.2).sum();
-                Some(Ins::User(Box::new(UserIns {
-                    gaps: u.mode == InputMode::Delta || covered != h.hi - h.lo,
-                    node: i,
-                    mode: u.mode,
-                    o,
-                    rows: n.drows,
-                    inputs,
-                    ranges,
-                    blocks,
-                    scratch: vec![0.0; n.vlen],
-                })))
-            }
+            Op::User(u) => Some(self.emit_user(g, i, u, &ch, &mut o, col_of)),
         };
         info[i].opd = o;
         info[i].done = true;
@@ -817,6 +671,295 @@ impl Tape {
         if let Some(ins) = ins {
             self.ins.push(ins);
         }
+    }
+
+    /// A part of its operand (translation, rotation, slice): a view of the operand's
+    /// value and Jacobian block, or a copy when the node has a place of its own.
+    fn emit_part(
+        &self,
+        op: &Op,
+        a: Opd,
+        placed: bool,
+        o: &mut Opd,
+        nv: usize,
+        nj: usize,
+    ) -> Option<Ins> {
+        let one = |h: Hull| [h, h];
+        let (dv, dj, h) = match op {
+            Op::TfTranslation => (0, 0, a.h[0]),
+            Op::TfRotation => (3, 3, a.h[1]),
+            Op::Slice(s) => (*s, *s, a.h[0]),
+            _ => unreachable!(),
+        };
+        let src = Opd {
+            v: a.v + dv,
+            j: a.j + dj,
+            ld: a.ld,
+            h: one(h),
+        };
+        if placed {
+            o.h = one(h);
+            Some(copy_ins(src, *o, nv, nj))
+        } else {
+            *o = src;
+            None
+        }
+    }
+
+    /// A dot product of two 3-vectors with closed forms on one base: a [`DotItem`],
+    /// joined to the dot group just before it when on the same base. Returns false (no
+    /// closed form) when an operand has no form or the bases differ.
+    fn emit_dot(&mut self, g: &Graph, i: usize, info: &mut [Info], ch: &[Opd]) -> bool {
+        let n = &g.nodes[i];
+        let mut o = info[i].opd;
+        let one = |h: Hull| [h, h];
+        let konst = |a: &Opd| a.all().is_empty();
+        let cf = |k: usize| info[n.children[k].0].form;
+        let mut base: Option<Base> = None;
+        let mut coef = [Coef {
+            alpha: 0.0,
+            beta: 0.0,
+            arm: 0,
+        }; 2];
+        for k in 0..2 {
+            if konst(&ch[k]) {
+                continue;
+            }
+            let Some(f) = cf(k) else { return false };
+            if base.is_some_and(|b| !b.same(&f.base)) {
+                return false;
+            }
+            base = Some(f.base);
+            coef[k] = Coef {
+                alpha: f.alpha,
+                beta: f.beta,
+                arm: f.arm,
+            };
+        }
+        let Some(base) = base else { return false };
+        let [ht, hw] = base.hulls();
+        let has_t = coef.iter().any(|c| c.alpha != 0.0) && !ht.is_empty();
+        let has_w = coef.iter().any(|c| c.beta != 0.0) && !hw.is_empty();
+        let h = (if has_t { ht } else { Hull::EMPTY }).union(if has_w { hw } else { Hull::EMPTY });
+        o.h = one(h);
+        let is_axis = |k: usize| {
+            let c = coef[k];
+            c.alpha == 0.0 && c.beta == 1.0 && c.arm == ch[k].v
+        };
+        let is_const = |k: usize| coef[k].alpha == 0.0 && coef[k].beta == 0.0;
+        // Dot products are symmetric: the constant first.
+        let (ka, kb) = if is_const(1) && is_axis(0) {
+            (1, 0)
+        } else {
+            (0, 1)
+        };
+        let item = DotItem {
+            axis: is_const(ka) && is_axis(kb),
+            a: ch[ka].v,
+            fa: coef[ka],
+            b: ch[kb].v,
+            fb: coef[kb],
+            v: o.v,
+            j: o.j,
+            ld: o.ld,
+            hull: h,
+            has_t,
+            has_w,
+            row: NO_ROW,
+        };
+        // Joins the group just before it when on the same base.
+        if let Some(Ins::DotGroup { base: b0, items }) = self.ins.last_mut() {
+            if b0.same(&base) {
+                let mut v = std::mem::take(items).into_vec();
+                v.push(item);
+                *items = v.into_boxed_slice();
+                info[i].opd = o;
+                info[i].done = true;
+                return true;
+            }
+        }
+        info[i].opd = o;
+        info[i].done = true;
+        info[i].form = None;
+        info[i].pending = Pending::No;
+        self.ins.push(Ins::DotGroup {
+            base,
+            items: Box::new([item]),
+        });
+        true
+    }
+
+    /// A stack: each part copied into its slot, unless it was placed there already.
+    fn emit_stack(
+        &mut self,
+        g: &Graph,
+        i: usize,
+        offsets: &[usize],
+        ch: &[Opd],
+        info: &mut [Info],
+        mut o: Opd,
+    ) {
+        let n = &g.nodes[i];
+        let one = |h: Hull| [h, h];
+        let mut h = Hull::EMPTY;
+        let mut ins = Vec::new();
+        for (k, c) in n.children.iter().enumerate() {
+            let a = ch[k];
+            h = h.union(a.all());
+            let cn = &g.nodes[c.0];
+            let inplace = info[c.0].placed && a.v == o.v + offsets[k];
+            if !inplace {
+                let dst = Opd {
+                    v: o.v + offsets[k],
+                    j: o.j + offsets[k],
+                    ld: o.ld,
+                    h: one(a.all()),
+                };
+                ins.push(copy_ins(a, dst, cn.vlen, cn.drows));
+            }
+        }
+        o.h = one(h);
+        info[i].opd = o;
+        self.ins.extend(ins);
+    }
+
+    /// A transformation from a rotation and a translation: both copied into place.
+    fn emit_tf_from_parts(&mut self, i: usize, ch: &[Opd], info: &mut [Info], mut o: Opd) {
+        let one = |h: Hull| [h, h];
+        let (r, tr) = (ch[0], ch[1]);
+        o.h = [tr.all(), r.all()];
+        let ot = Opd {
+            h: one(o.h[0]),
+            ..o
+        };
+        let or = Opd {
+            v: o.v + 3,
+            j: o.j + 3,
+            h: one(o.h[1]),
+            ..o
+        };
+        self.ins.push(copy_ins(tr, ot, 3, 3));
+        self.ins.push(copy_ins(r, or, 9, 3));
+        info[i].opd = o;
+    }
+
+    /// A variable leaf: its value is loaded from the arguments; its Jacobian is the
+    /// identity on its tangent columns (R^n), a [`Form`] written on demand (rotations and
+    /// poses: [I 0; 0 R]) or a sphere leaf kernel (S²).
+    fn emit_variable(
+        &mut self,
+        g: &Graph,
+        i: usize,
+        v: usize,
+        o: &mut Opd,
+        col_of: &dyn Fn(usize) -> usize,
+    ) -> (Option<Ins>, Option<Form>, Pending) {
+        let n = &g.nodes[i];
+        let nv = n.vlen;
+        let one = |h: Hull| [h, h];
+        let mut form = None;
+        let mut pending = Pending::No;
+        let vd = &g.vars[v];
+        let c = col_of(v);
+        let w = vd.tangent;
+        let mut sphere = None;
+        if n.drows > 0 {
+            o.h = if vd.kind == VarKind::Pose {
+                [
+                    Hull { lo: c, hi: c + 3 },
+                    Hull {
+                        lo: c + 3,
+                        hi: c + 6,
+                    },
+                ]
+            } else {
+                one(Hull { lo: c, hi: c + w })
+            };
+            let (ht, hw, r) = match vd.kind {
+                VarKind::Pose if w == 6 => (o.h[0], o.h[1], o.v + 3),
+                VarKind::Rotation if w == 3 => (Hull::EMPTY, o.h[1], o.v),
+                _ => (Hull::EMPTY, Hull::EMPTY, 0),
+            };
+            if vd.kind == VarKind::Sphere {
+                sphere = Some(Ins::SphereLeaf { o: *o, c });
+            } else if hw.is_empty() {
+                // Delta = tangent (R^n).
+                for r in 0..n.drows {
+                    self.jac[o.j + (c + r) * o.ld + r] = 1.0;
+                }
+            } else {
+                // [I 0; 0 R], the R block written on demand.
+                form = Some(Form {
+                    base: Base::Var { t: ht, w: hw, r },
+                    alpha: 1.0,
+                    beta: 0.0,
+                    arm: 0,
+                });
+                pending = Pending::Own;
+            }
+        }
+        self.loads.push(Load {
+            arg: self.vars.binary_search(&v).unwrap_or(0),
+            src: n.val_off,
+            dst: o.v,
+            n: nv,
+        });
+        (sphere, form, pending)
+    }
+
+    /// A user function node: its kernel calls the function and chains its local Jacobian
+    /// with the inputs' blocks (expression inputs) or writes it into the variables'
+    /// tangent columns (variable inputs).
+    fn emit_user(
+        &self,
+        g: &Graph,
+        i: usize,
+        u: &UserNode,
+        ch: &[Opd],
+        o: &mut Opd,
+        col_of: &dyn Fn(usize) -> usize,
+    ) -> Ins {
+        let n = &g.nodes[i];
+        let one = |h: Hull| [h, h];
+        let mut h = Hull::EMPTY;
+        let mut inputs = Vec::new();
+        let mut ranges = Vec::new();
+        let mut blocks = Vec::new();
+        for (k, c) in n.children.iter().enumerate() {
+            let a = ch[k];
+            let cn = &g.nodes[c.0];
+            ranges.push(a.v..a.v + cn.vlen);
+            match u.mode {
+                InputMode::Delta => {
+                    h = h.union(a.all());
+                    inputs.push((a, cn.drows, u.cols[k].start));
+                }
+                InputMode::VariableTangent => {
+                    if let Op::Variable(v) = cn.op {
+                        let vd = &g.vars[v];
+                        let c0 = col_of(v);
+                        h = h.union(Hull {
+                            lo: c0,
+                            hi: c0 + vd.tangent,
+                        });
+                        blocks.push((u.cols[k].start, c0, vd.tangent));
+                    }
+                }
+            }
+        }
+        o.h = one(h);
+        let covered: usize = blocks.iter().map(|b| b.2).sum();
+        Ins::User(Box::new(UserIns {
+            gaps: u.mode == InputMode::Delta || covered != h.hi - h.lo,
+            node: i,
+            mode: u.mode,
+            o: *o,
+            rows: n.drows,
+            inputs,
+            ranges,
+            blocks,
+            scratch: vec![0.0; n.vlen],
+        }))
     }
 
     /// Writes a node's Jacobian block from its form if it is still pending (before a
@@ -1039,80 +1182,7 @@ impl Tape {
                 };
                 (Some(f), Pending::Own, Some(ins))
             }
-            Op::Dot if g.nodes[n.children[0].0].vlen == 3 => {
-                let mut base: Option<Base> = None;
-                let mut coef = [Coef {
-                    alpha: 0.0,
-                    beta: 0.0,
-                    arm: 0,
-                }; 2];
-                for k in 0..2 {
-                    if konst(&ch[k]) {
-                        continue;
-                    }
-                    let Some(f) = cf(k) else { return false };
-                    if base.is_some_and(|b| !b.same(&f.base)) {
-                        return false;
-                    }
-                    base = Some(f.base);
-                    coef[k] = Coef {
-                        alpha: f.alpha,
-                        beta: f.beta,
-                        arm: f.arm,
-                    };
-                }
-                let Some(base) = base else { return false };
-                let [ht, hw] = base.hulls();
-                let has_t = coef.iter().any(|c| c.alpha != 0.0) && !ht.is_empty();
-                let has_w = coef.iter().any(|c| c.beta != 0.0) && !hw.is_empty();
-                let h = (if has_t { ht } else { Hull::EMPTY }).union(if has_w {
-                    hw
-                } else {
-                    Hull::EMPTY
-                });
-                o.h = one(h);
-                let is_axis = |k: usize| {
-                    let c = coef[k];
-                    c.alpha == 0.0 && c.beta == 1.0 && c.arm == ch[k].v
-                };
-                let is_const = |k: usize| coef[k].alpha == 0.0 && coef[k].beta == 0.0;
-                // Dot products are symmetric: the constant first.
-                let (ka, kb) = if is_const(1) && is_axis(0) {
-                    (1, 0)
-                } else {
-                    (0, 1)
-                };
-                let item = DotItem {
-                    axis: is_const(ka) && is_axis(kb),
-                    a: ch[ka].v,
-                    fa: coef[ka],
-                    b: ch[kb].v,
-                    fb: coef[kb],
-                    v: o.v,
-                    j: o.j,
-                    ld: o.ld,
-                    hull: h,
-                    has_t,
-                    has_w,
-                    row: NO_ROW,
-                };
-                // Joins the group just before it when on the same base.
-                if let Some(Ins::DotGroup { base: b0, items }) = self.ins.last_mut() {
-                    if b0.same(&base) {
-                        let mut v = std::mem::take(items).into_vec();
-                        v.push(item);
-                        *items = v.into_boxed_slice();
-                        info[i].opd = o;
-                        info[i].done = true;
-                        return true;
-                    }
-                }
-                let ins = Ins::DotGroup {
-                    base,
-                    items: Box::new([item]),
-                };
-                (None, Pending::No, Some(ins))
-            }
+            Op::Dot if g.nodes[n.children[0].0].vlen == 3 => return self.emit_dot(g, i, info, ch),
             _ => return false,
         };
         info[i].opd = o;
@@ -2193,5 +2263,21 @@ fn exec_user(u: &mut UserIns, g: &mut Graph, x: &mut [f64], j: &mut [f64], jac: 
                 }
             }
         }
+    }
+}
+
+/// A copy of `nv` values and `nj` Jacobian rows from `a` into `o`.
+fn copy_ins(a: Opd, o: Opd, nv: usize, nj: usize) -> Ins {
+    Ins::Lin {
+        a,
+        sa: 1.0,
+        b: Opd {
+            h: [Hull::EMPTY; 2],
+            ..a
+        },
+        sb: 0.0,
+        o,
+        nv,
+        nj,
     }
 }

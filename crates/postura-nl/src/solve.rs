@@ -357,6 +357,37 @@ impl Function for NlConstraints {
 
 /// Solves `model` with the SQP solver.
 pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlError> {
+    check_model(model, opts)?;
+    let objective = opts.objno.checked_sub(1);
+    let sign = match objective.map(|k| model.objectives[k].sense) {
+        Some(Sense::Maximize) => -1.0,
+        _ => 1.0,
+    };
+    let (mut problem, order) = build_problem(model, objective, sign)?;
+    let m = model.n_cons();
+    // Initial duals from the file (AMPL convention y = −sign·λ), in the solver's row order.
+    let mut solver = SqpSolver::new(opts.settings.clone());
+    let result = if model.y0.is_empty() {
+        solver.solve(&mut problem)
+    } else {
+        let mut y = vec![0.0; m];
+        for &(i, v) in &model.y0 {
+            if i < m {
+                y[i] = v;
+            }
+        }
+        let lambda0: Vec<f64> = order.iter().map(|&i| -sign * y[i]).collect();
+        solver.solve_with_multipliers(&mut problem, &lambda0)
+    };
+    if opts.outlev > 0 {
+        log_iterations(&result);
+    }
+    Ok(to_nl_solution(model, &result, &order, objective, sign))
+}
+
+/// Refuses what the solver cannot take: integer variables (unless relaxed), no
+/// variables, inconsistent options or bounds, non-finite starts, too large a problem.
+fn check_model(model: &NlModel, opts: &NlOptions) -> Result<(), NlError> {
     let h = &model.header;
     let (binary, integer) = h.discrete_count();
     if binary + integer > 0 && !opts.relax_integrality {
@@ -402,7 +433,18 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
         .filter(|&i| model.con_lower[i] > f64::NEG_INFINITY || model.con_upper[i] < f64::INFINITY)
         .count();
     postura_sqp::check_memory(n, rows, opts.memory_budget)
-        .map_err(|e| NlError::Problem(e.to_string()))?;
+        .map_err(|e| NlError::Problem(e.to_string()))
+}
+
+/// The SQP problem: one R^n variable with the model's bounds, the objective `objno`
+/// (times `sign`) as cost, the nonlinear and then the linear constraint rows. Returns it
+/// with the model's row index of each solver row.
+fn build_problem(
+    model: &NlModel,
+    objective: Option<usize>,
+    sign: f64,
+) -> Result<(postura_sqp::Problem, Vec<usize>), NlError> {
+    let n = model.n_vars();
     let eval: Shared = Arc::new(Mutex::new(Evaluator::new(model)));
     let problem_error = |e: postura_sqp::ProblemError| NlError::Problem(e.to_string());
     let mut b = ProblemBuilder::new();
@@ -418,11 +460,6 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
         b.set_bounds(x, &model.var_lower, &model.var_upper)
             .map_err(problem_error)?;
     }
-    let objective = opts.objno.checked_sub(1);
-    let sign = match objective.map(|k| model.objectives[k].sense) {
-        Some(Sense::Maximize) => -1.0,
-        _ => 1.0,
-    };
     b.add_cost(
         NlCost {
             eval: Arc::clone(&eval),
@@ -469,35 +506,36 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
         )
         .map_err(problem_error)?;
     }
-    let mut problem = b.build().map_err(problem_error)?;
-    // Initial duals from the file (AMPL convention y = −sign·λ), in the solver's row order.
-    let mut solver = SqpSolver::new(opts.settings.clone());
-    let result = if model.y0.is_empty() {
-        solver.solve(&mut problem)
-    } else {
-        let mut y = vec![0.0; m];
-        for &(i, v) in &model.y0 {
-            if i < m {
-                y[i] = v;
-            }
-        }
-        let lambda0: Vec<f64> = order.iter().map(|&i| -sign * y[i]).collect();
-        solver.solve_with_multipliers(&mut problem, &lambda0)
-    };
-    if opts.outlev > 0 {
-        for r in &result.log {
-            eprintln!(
-                "{:5} {:?} f={:.8e} v={:.2e} rho={:.2e} |z|={:.2e} {}",
-                r.iteration,
-                r.phase,
-                r.cost,
-                r.violation,
-                r.rho,
-                r.step_norm,
-                if r.accepted { "accepted" } else { "rejected" }
-            );
-        }
+    let problem = b.build().map_err(problem_error)?;
+    Ok((problem, order))
+}
+
+/// The solver's per-iteration log on stderr (`outlev` > 0).
+fn log_iterations(result: &postura_sqp::SolveResult) {
+    for r in &result.log {
+        eprintln!(
+            "{:5} {:?} f={:.8e} v={:.2e} rho={:.2e} |z|={:.2e} {}",
+            r.iteration,
+            r.phase,
+            r.cost,
+            r.violation,
+            r.rho,
+            r.step_norm,
+            if r.accepted { "accepted" } else { "rejected" }
+        );
     }
+}
+
+/// The solution in the model's terms: duals in AMPL's sign convention by model row, the
+/// bound violation included, the solve_result_num and the message.
+fn to_nl_solution(
+    model: &NlModel,
+    result: &postura_sqp::SolveResult,
+    order: &[usize],
+    objective: Option<usize>,
+    sign: f64,
+) -> NlSolution {
+    let (n, m) = (model.n_vars(), model.n_cons());
     let mut duals = vec![0.0; m];
     for (r, &i) in order.iter().enumerate() {
         if let Some(l) = result.multipliers.get(r) {
@@ -528,7 +566,7 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
         result.kkt.complementarity,
         result.kkt.max_multiplier
     );
-    Ok(NlSolution {
+    NlSolution {
         status: result.status,
         solve_result_num: code,
         message,
@@ -539,7 +577,7 @@ pub fn solve_model(model: &NlModel, opts: &NlOptions) -> Result<NlSolution, NlEr
         iterations: result.iterations,
         restoration_iterations: result.restoration_iterations,
         objno: objective.unwrap_or(0),
-    })
+    }
 }
 
 /// A number with 10 significant digits.

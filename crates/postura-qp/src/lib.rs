@@ -678,6 +678,156 @@ struct ElasticWork {
     initial: Vec<Act>,
 }
 
+impl ElasticWork {
+    /// The elastic rows: each row held hard (both sides, equalities first in the working
+    /// set) or, with a slack, one row per finite side with the slack's coefficient ±1.
+    fn build_rows(&mut self, p: &QpProblem<'_>, rnorm: &[f64], rnorm_inv: &[f64]) {
+        let m = p.m();
+        let n = p.n();
+        for v in [&mut self.src, &mut self.idx] {
+            v.clear();
+        }
+        for v in [
+            &mut self.coef,
+            &mut self.l,
+            &mut self.u,
+            &mut self.rnorm_inv,
+        ] {
+            v.clear();
+        }
+        self.initial.clear();
+        self.first_row.clear();
+        self.first_row.resize(m, u32::MAX);
+        for i in 0..m {
+            let (l, u) = (p.l[i], p.u[i]);
+            if l == f64::NEG_INFINITY && u == f64::INFINITY {
+                continue;
+            }
+            let k = self.slack_of[i];
+            let iu = i as u32;
+            self.first_row[i] = self.src.len() as u32;
+            if k == u32::MAX {
+                // Held hard: the row itself, both sides (equalities first in, as in the
+                // main phase).
+                if l == u {
+                    self.initial.push(Act {
+                        idx: self.src.len() as u32,
+                        sign: 1.0,
+                        eq: true,
+                        b: l,
+                    });
+                }
+                self.src.push(iu);
+                self.idx.push(0);
+                self.coef.push(0.0);
+                self.l.push(l);
+                self.u.push(u);
+                self.rnorm_inv.push(rnorm_inv[i]);
+                continue;
+            }
+            let rn = 1.0 / (rnorm[i] * rnorm[i] + 1.0).sqrt();
+            let sv = n as u32 + k;
+            if l > f64::NEG_INFINITY {
+                self.src.push(iu);
+                self.idx.push(sv);
+                self.coef.push(1.0);
+                self.l.push(l);
+                self.u.push(f64::INFINITY);
+                self.rnorm_inv.push(rn);
+            }
+            if u < f64::INFINITY {
+                self.src.push(iu);
+                self.idx.push(sv);
+                self.coef.push(-1.0);
+                self.l.push(f64::NEG_INFINITY);
+                self.u.push(u);
+                self.rnorm_inv.push(rn);
+            }
+        }
+    }
+
+    /// The bounds of the variables and slacks (slacks ≥ 0), the cost (1 per slack), the
+    /// fixed variables and the slacks' bounds in the initial working set.
+    fn build_bounds_and_slacks(&mut self, p: &QpProblem<'_>) {
+        let n = p.n();
+        let ms = self.slack_row.len();
+        let ne = n + ms;
+        let me = self.src.len();
+        self.zl.clear();
+        self.zl.extend_from_slice(p.zl);
+        self.zl.resize(ne, 0.0);
+        self.zu.clear();
+        self.zu.extend_from_slice(p.zu);
+        self.zu.resize(ne, f64::INFINITY);
+        self.g.clear();
+        self.g.resize(n, 0.0);
+        self.g.resize(ne, 1.0);
+        for j in 0..n {
+            if p.zl[j] == p.zu[j] {
+                self.initial.push(Act {
+                    idx: (me + j) as u32,
+                    sign: 1.0,
+                    eq: true,
+                    b: p.zl[j],
+                });
+            }
+        }
+        for k in 0..ms {
+            if self.warm && self.relaxed[self.slack_row[k] as usize] {
+                continue; // relaxed in the warm start: its slack is expected positive
+            }
+            self.initial.push(Act {
+                idx: (me + n + k) as u32,
+                sign: 1.0,
+                eq: false,
+                b: 0.0,
+            });
+        }
+    }
+
+    /// Adds the previous diagnosis's elastic working set `w` to the initial working set.
+    fn warm_start_from(&mut self, p: &QpProblem<'_>, w: &ActiveSet) {
+        let me = self.src.len();
+        // The previous diagnosis's elastic working set.
+        for (j, side) in w.bounds.iter().enumerate() {
+            let (sign, b) = match side {
+                ActiveBound::Lower if p.zl[j] > f64::NEG_INFINITY => (1.0, p.zl[j]),
+                ActiveBound::Upper if p.zu[j] < f64::INFINITY => (-1.0, -p.zu[j]),
+                _ => continue,
+            };
+            self.initial.push(Act {
+                idx: (me + j) as u32,
+                sign,
+                eq: false,
+                b,
+            });
+        }
+        for (i, side) in w.rows.iter().enumerate() {
+            let r = self.first_row[i];
+            if r == u32::MAX {
+                continue;
+            }
+            let (l, u) = (p.l[i], p.u[i]);
+            let lower = match side {
+                ActiveBound::Lower | ActiveBound::Equality if l > f64::NEG_INFINITY => true,
+                ActiveBound::Upper if u < f64::INFINITY => false,
+                _ => continue,
+            };
+            let (r, sign, b) = match (self.slack_of[i] == u32::MAX, lower) {
+                (_, true) => (r, 1.0, l),
+                (true, false) => (r, -1.0, -u),
+                (false, false) => (r + u32::from(l > f64::NEG_INFINITY), -1.0, -u),
+            };
+            self.initial.push(Act {
+                idx: r,
+                sign,
+                eq: false,
+                b,
+            });
+        }
+    }
+}
+
 /// Dense QP solver with a reusable workspace (grows on size change, allocation-free when
 /// sizes repeat).
 #[derive(Debug)]
@@ -1626,134 +1776,13 @@ impl QpSolver {
         let (n, m) = (p.n(), p.m());
         let base_tol = self.tol(n, m);
         let e = &mut self.elastic;
-        let ms = e.slack_row.len();
-        let ne = n + ms;
-        for v in [&mut e.src, &mut e.idx] {
-            v.clear();
-        }
-        for v in [&mut e.coef, &mut e.l, &mut e.u, &mut e.rnorm_inv] {
-            v.clear();
-        }
-        e.initial.clear();
-        e.first_row.clear();
-        e.first_row.resize(m, u32::MAX);
-        for i in 0..m {
-            let (l, u) = (p.l[i], p.u[i]);
-            if l == f64::NEG_INFINITY && u == f64::INFINITY {
-                continue;
-            }
-            let k = e.slack_of[i];
-            let iu = i as u32;
-            e.first_row[i] = e.src.len() as u32;
-            if k == u32::MAX {
-                // Held hard: the row itself, both sides (equalities first in, as in the
-                // main phase).
-                if l == u {
-                    e.initial.push(Act {
-                        idx: e.src.len() as u32,
-                        sign: 1.0,
-                        eq: true,
-                        b: l,
-                    });
-                }
-                e.src.push(iu);
-                e.idx.push(0);
-                e.coef.push(0.0);
-                e.l.push(l);
-                e.u.push(u);
-                e.rnorm_inv.push(self.rnorm_inv[i]);
-                continue;
-            }
-            let rn = 1.0 / (self.rnorm[i] * self.rnorm[i] + 1.0).sqrt();
-            let sv = n as u32 + k;
-            if l > f64::NEG_INFINITY {
-                e.src.push(iu);
-                e.idx.push(sv);
-                e.coef.push(1.0);
-                e.l.push(l);
-                e.u.push(f64::INFINITY);
-                e.rnorm_inv.push(rn);
-            }
-            if u < f64::INFINITY {
-                e.src.push(iu);
-                e.idx.push(sv);
-                e.coef.push(-1.0);
-                e.l.push(f64::NEG_INFINITY);
-                e.u.push(u);
-                e.rnorm_inv.push(rn);
-            }
-        }
-        let me = e.src.len();
-        e.zl.clear();
-        e.zl.extend_from_slice(p.zl);
-        e.zl.resize(ne, 0.0);
-        e.zu.clear();
-        e.zu.extend_from_slice(p.zu);
-        e.zu.resize(ne, f64::INFINITY);
-        e.g.clear();
-        e.g.resize(n, 0.0);
-        e.g.resize(ne, 1.0);
-        for j in 0..n {
-            if p.zl[j] == p.zu[j] {
-                e.initial.push(Act {
-                    idx: (me + j) as u32,
-                    sign: 1.0,
-                    eq: true,
-                    b: p.zl[j],
-                });
-            }
-        }
-        for k in 0..ms {
-            if e.warm && e.relaxed[e.slack_row[k] as usize] {
-                continue; // relaxed in the warm start: its slack is expected positive
-            }
-            e.initial.push(Act {
-                idx: (me + n + k) as u32,
-                sign: 1.0,
-                eq: false,
-                b: 0.0,
-            });
-        }
+        e.build_rows(p, &self.rnorm, &self.rnorm_inv);
+        e.build_bounds_and_slacks(p);
         if e.warm {
-            // The previous diagnosis's elastic working set.
-            let w = &self.diag_warm.active_set;
-            for (j, side) in w.bounds.iter().enumerate() {
-                let (sign, b) = match side {
-                    ActiveBound::Lower if p.zl[j] > f64::NEG_INFINITY => (1.0, p.zl[j]),
-                    ActiveBound::Upper if p.zu[j] < f64::INFINITY => (-1.0, -p.zu[j]),
-                    _ => continue,
-                };
-                e.initial.push(Act {
-                    idx: (me + j) as u32,
-                    sign,
-                    eq: false,
-                    b,
-                });
-            }
-            for (i, side) in w.rows.iter().enumerate() {
-                let r = e.first_row[i];
-                if r == u32::MAX {
-                    continue;
-                }
-                let (l, u) = (p.l[i], p.u[i]);
-                let lower = match side {
-                    ActiveBound::Lower | ActiveBound::Equality if l > f64::NEG_INFINITY => true,
-                    ActiveBound::Upper if u < f64::INFINITY => false,
-                    _ => continue,
-                };
-                let (r, sign, b) = match (e.slack_of[i] == u32::MAX, lower) {
-                    (_, true) => (r, 1.0, l),
-                    (true, false) => (r, -1.0, -u),
-                    (false, false) => (r + u32::from(l > f64::NEG_INFINITY), -1.0, -u),
-                };
-                e.initial.push(Act {
-                    idx: r,
-                    sign,
-                    eq: false,
-                    b,
-                });
-            }
+            e.warm_start_from(p, &self.diag_warm.active_set);
         }
+        let ne = n + e.slack_row.len();
+        let me = e.src.len();
         // J of the elastic Hessian blockdiag(ρ H / h, ρ I): blockdiag(√(h/ρ) J, I/√ρ), where
         // J (any factor with J Jᵀ = H⁻¹) is the main phase's current one.
         let rho = self.settings.elastic_regularization;

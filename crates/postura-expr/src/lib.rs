@@ -19,7 +19,9 @@
 //!
 //! **Geometric layer** ([`geometry`]): features [`Frame`], [`Point`], [`Vector`] and
 //! [`Wrench`] defined by expressions in reference frames, in a tree of frames rooted at
-//! [`Context::world`]; changes of frame are done for the user.
+//! [`Context::world`]; changes of frame are done for the user. Contact frames F(u) on
+//! parametric surfaces ([`surface`], eq. 26) are frames whose pose is a node on a
+//! surface-parameter variable.
 //!
 //! Any Scalar / Coordinate / Array expression becomes an SQP function on exactly the
 //! variables it depends on ([`Context::to_function`], [`Context::add_constraint`]; the
@@ -56,6 +58,7 @@ pub mod expr;
 pub mod function;
 pub mod geometry;
 mod graph;
+pub mod surface;
 mod tape;
 
 pub use error::ExprError;
@@ -66,3 +69,4 @@ pub use expr::{
 pub use function::{ExprFunction, GraphFunction, InputMode};
 pub use geometry::{Frame, Point, Vector, Wrench};
 pub use graph::{Graph, Kind, NodeId};
+pub use surface::{surface_frame, Surface, SurfaceFrameValue};

@@ -45,6 +45,22 @@ impl PostureSpec {
             {
                 self.plane(&item, surface)?;
             }
+            if let ContactGeometry::OnSurface { surface, .. } = c.geometry {
+                let (s, _) = crate::surfaces::contact_surface(self, surface)
+                    .map_err(|m| invalid(&item, m))?;
+                s.validate().map_err(|m| invalid(&item, m))?;
+                let plane = matches!(s, postura_expr::Surface::Plane { .. });
+                if matches!(c.wrench, WrenchModel::Corners(_)) && !plane {
+                    return Err(invalid(
+                        &item,
+                        format!(
+                            "corners need a plane surface, '{}' is a {}",
+                            self.environment[surface].name,
+                            s.kind_name()
+                        ),
+                    ));
+                }
+            }
             if let WrenchModel::Corners(cs) = &c.wrench {
                 if cs.is_empty() {
                     return Err(invalid(&item, "a corner contact needs at least one corner"));
@@ -94,8 +110,12 @@ impl PostureSpec {
             let mut shift = Vector3::zeros();
             let mut count = 0.0;
             for c in self.contacts.iter().filter(|c| c.robot == ri) {
-                if let ContactGeometry::Planar { surface } = c.geometry {
-                    let pl = self.plane("", surface)?;
+                let surface = match c.geometry {
+                    ContactGeometry::Planar { surface } => surface,
+                    ContactGeometry::OnSurface { surface, .. } => surface,
+                    _ => continue,
+                };
+                if let Ok(pl) = self.plane("", surface) {
                     let p = rs.model.link_point_world(&data, c.link, &c.frame.1);
                     shift -= pl.normal * (p - pl.origin).dot(&pl.normal);
                     count += 1.0;
@@ -139,7 +159,7 @@ impl PostureSpec {
         self.contacts.iter().any(|c| {
             c.robot == ri
                 && (c.link == link || links[c.link].node == links[link].node)
-                && matches!(c.geometry, ContactGeometry::Planar { surface } | ContactGeometry::PointOnPlane { surface } if surface == oi)
+                && matches!(c.geometry, ContactGeometry::Planar { surface } | ContactGeometry::PointOnPlane { surface } | ContactGeometry::OnSurface { surface, .. } if surface == oi)
         })
     }
 }
@@ -151,6 +171,8 @@ pub(crate) struct Assembly<'s> {
     pub(crate) graph: FeatureGraph,
     pub(crate) robot_vars: Vec<RobotVars>,
     pub(crate) force_vars: Vec<VariableId>,
+    /// The location variable of each surface contact (`None` for the others).
+    pub(crate) surface_vars: Vec<Option<VariableId>>,
 }
 
 impl<'s> Assembly<'s> {
@@ -161,6 +183,7 @@ impl<'s> Assembly<'s> {
             graph: FeatureGraph::new(),
             robot_vars: Vec::new(),
             force_vars: Vec::new(),
+            surface_vars: Vec::new(),
         }
     }
 
@@ -286,6 +309,9 @@ impl<'s> Assembly<'s> {
         let (on_robot, other) = contact_frames(spec, c)?;
         let fc = self.graph.frame(&on_robot)?;
         let fs = self.graph.frame(&other)?;
+        if let ContactGeometry::OnSurface { .. } = c.geometry {
+            return self.add_surface_contact(ci, &fc, &fs);
+        }
         let (feature, name) = match &c.geometry {
             ContactGeometry::Planar { surface } => {
                 let pl = spec.plane(&item, *surface)?;
@@ -305,6 +331,7 @@ impl<'s> Assembly<'s> {
                 let f = features::frame_target(&fc, &fs, [true; 3], rotation.is_some())?;
                 (f, format!("{} fixed contact", c.name))
             }
+            ContactGeometry::OnSurface { .. } => unreachable!("handled above"),
         };
         self.graph.add_constraint(&mut self.b, &feature, &name)
     }
@@ -319,8 +346,18 @@ impl<'s> Assembly<'s> {
             return Ok(());
         };
         let item = format!("contact '{}'", c.name);
-        let (_, other) = contact_frames(spec, c)?;
-        let tangent = other.offset.rotation * Vector3::x();
+        let (on_robot, other) = contact_frames(spec, c)?;
+        let mut tangent = other.offset.rotation * Vector3::x();
+        if let ContactGeometry::OnSurface { surface, .. } = c.geometry {
+            match spec.plane(&item, surface) {
+                // A plane's normal is the support normal: the cone along its axes.
+                Ok(pl) => tangent = pl.u,
+                Err(_) => {
+                    let fc = self.graph.frame(&on_robot)?;
+                    return self.add_surface_friction(ci, &fc);
+                }
+            }
+        }
         let pts = spec.wrench_layout(c).variable_size() / 3;
         let (name, mu, sides) = match friction {
             Some((mu, ConeModel::Exact)) => ("friction cone", mu, None),
@@ -442,6 +479,12 @@ impl<'s> Assembly<'s> {
                 let obs = match &o.shape {
                     EnvShape::Plane(p) => Obstacle::Plane(*p),
                     EnvShape::Solid(w) => Obstacle::Solid(w.clone()),
+                    EnvShape::Surface { .. } => {
+                        return Err(invalid(
+                            format!("object '{}'", o.name),
+                            "a parametric surface has no collision shape (no collision margin)",
+                        ))
+                    }
                 };
                 pairs.push((si, obs));
                 lo.push(eps);

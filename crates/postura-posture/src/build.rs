@@ -26,6 +26,8 @@ pub struct PostureProblem {
     pub(crate) problem: Problem,
     pub(crate) robot_vars: Vec<RobotVars>,
     pub(crate) force_vars: Vec<VariableId>,
+    /// The location variable of each surface contact (`None` for the others).
+    pub(crate) surface_vars: Vec<Option<VariableId>>,
 }
 
 impl std::fmt::Debug for PostureProblem {
@@ -117,10 +119,12 @@ impl PostureSpec {
         let mut spec = self;
         spec.validate_contacts()?;
         spec.lower_initial_bases()?;
+        spec.start_surface_contacts()?;
         spec.ensure_collision_models()?;
         let mut p = Assembly::new(&spec);
         p.add_robot_variables()?;
         p.add_force_variables()?;
+        p.add_surface_variables()?;
         for ci in 0..spec.contacts.len() {
             p.add_contact_geometry(ci)?;
             p.add_friction(ci)?;
@@ -143,6 +147,7 @@ impl PostureSpec {
             b,
             robot_vars,
             force_vars,
+            surface_vars,
             ..
         } = p;
         let problem = b.build().map_err(pb("problem"))?;
@@ -163,6 +168,7 @@ impl PostureSpec {
             problem,
             robot_vars,
             force_vars,
+            surface_vars,
         })
     }
 

@@ -12,9 +12,9 @@
 //! change:
 //! - a free object (its pose a variable on R^3 × SO(3)): its frame is a child of the
 //!   World frame whose pose is that variable;
-//! - a point moving on a surface (a contact-location variable u_S on R², S² or R, with
-//!   the frame F(u_S) of the surface at u_S): a child frame whose pose is an expression
-//!   of u_S;
+//! - a point moving on a surface ([`Entity::SurfacePoint`]: a contact-location variable
+//!   u_S on R², S² or R, with the frame F(u_S) of the surface at u_S): a child frame
+//!   whose pose is an expression of u_S ([`crate::surfaces`]);
 //! - a link of another robot: the existing [`Entity::Link`] with its robot index.
 
 use crate::problem::{ContactGeometry, ContactSpec, EnvShape, PostureError, PostureSpec};
@@ -31,6 +31,12 @@ pub enum Entity {
         robot: usize,
         /// Link index in the robot's model.
         link: usize,
+    },
+    /// The point of a surface contact: the frame F(u) at its location variable u on the
+    /// surface (Sec. V-A, eq. 26).
+    SurfacePoint {
+        /// Contact index in [`PostureSpec::contacts`].
+        contact: usize,
     },
 }
 
@@ -95,6 +101,22 @@ pub fn contact_frames(
         }
         ContactGeometry::Fixed { position, rotation } => {
             FrameRef::in_world(&rotation.unwrap_or_else(Matrix3::identity), position)
+        }
+        ContactGeometry::OnSurface { .. } => {
+            let contact = spec
+                .contacts
+                .iter()
+                .position(|x| std::ptr::eq(x, c) || x.name == c.name)
+                .ok_or_else(|| {
+                    crate::problem::invalid(
+                        format!("contact '{}'", c.name),
+                        "not a contact of the problem",
+                    )
+                })?;
+            FrameRef {
+                entity: Entity::SurfacePoint { contact },
+                offset: Isometry3::identity(),
+            }
         }
     };
     Ok((robot_side, other))

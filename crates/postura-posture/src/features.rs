@@ -120,6 +120,8 @@ struct RobotNodes {
 pub struct FeatureGraph {
     ctx: Context,
     robots: Vec<RobotNodes>,
+    /// The frames F(u) of the surface contacts, by contact index.
+    surface_points: HashMap<usize, Frame>,
 }
 
 impl Default for FeatureGraph {
@@ -134,6 +136,7 @@ impl FeatureGraph {
         Self {
             ctx: Context::new(),
             robots: Vec::new(),
+            surface_points: HashMap::new(),
         }
     }
 
@@ -241,11 +244,24 @@ impl FeatureGraph {
         let parent = match r.entity {
             Entity::World => self.ctx.world(),
             Entity::Link { robot, link } => self.link_frame(robot, link)?,
+            Entity::SurfacePoint { contact } => {
+                self.surface_points.get(&contact).cloned().ok_or_else(|| {
+                    invalid(
+                        "feature",
+                        format!("contact {contact} has no surface location"),
+                    )
+                })?
+            }
         };
         if r.offset == nalgebra::Isometry3::identity() {
             return Ok(parent);
         }
         Ok(parent.child("frame", &self.ctx.transformation(&r.offset)))
+    }
+
+    /// Registers the frame F(u) of surface contact `contact` ([`crate::surfaces`]).
+    pub(crate) fn add_surface_point(&mut self, contact: usize, frame: Frame) {
+        self.surface_points.insert(contact, frame);
     }
 
     /// Registers `lower ≤ expr ≤ upper` as a constraint of `builder`, on exactly the

@@ -20,7 +20,9 @@ pub mod scenario;
 pub mod settings;
 pub mod solution;
 pub mod state;
+pub mod surfaces;
 pub mod verify;
+mod verify_surface;
 
 pub use build::PostureProblem;
 pub use entity::{Entity, FrameRef};
@@ -34,5 +36,5 @@ pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
 pub use settings::PostureSettings;
-pub use solution::{ContactWrench, PostureSolution, RobotPosture};
+pub use solution::{ContactWrench, PostureSolution, RobotPosture, SurfaceLocation};
 pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};

@@ -87,6 +87,14 @@ pub enum EnvShape {
     Plane(Plane),
     /// A convex solid.
     Solid(WorldShape),
+    /// A parametric contact surface without collision geometry (superellipsoid,
+    /// cylinder, segment; paper Sec. V-A): `placement` maps the surface's frame to world.
+    Surface {
+        /// The surface in its own frame.
+        surface: postura_expr::Surface,
+        /// Its frame in world.
+        placement: nalgebra::Isometry3<f64>,
+    },
 }
 
 /// An object of the environment.
@@ -141,6 +149,18 @@ pub enum ContactGeometry {
     PointOnPlane {
         /// Index of the environment object.
         surface: usize,
+    },
+    /// The contact frame at a point F(u) of an environment object's surface, chosen by
+    /// the solver through the contact-location variable u on the surface's manifold
+    /// (Sec. V-A, eq. 26): the frame's origin at O(u) and, except on a segment, its z
+    /// axis along the normal z(u) (eq. 25 written with F(u)); a plane's corners inside
+    /// its bounds.
+    OnSurface {
+        /// Index of the environment object (plane, sphere, capsule or parametric surface).
+        surface: usize,
+        /// Starting value of u (`None`: the parameter nearest the contact frame's origin
+        /// in the initial posture).
+        start: Option<Vec<f64>>,
     },
     /// The contact frame at a world placement (position, and orientation if given).
     Fixed {

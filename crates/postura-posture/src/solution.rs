@@ -29,6 +29,23 @@ pub struct ContactWrench {
     pub friction_coefficient: Option<f64>,
     /// Point forces of a corner (or single-force) contact: (point, force), world.
     pub point_forces: Vec<(Vector3<f64>, Vector3<f64>)>,
+    /// Where a surface contact is (Sec. V-A): its location variable and F(u).
+    pub surface: Option<SurfaceLocation>,
+}
+
+/// The location of a surface contact at the solution.
+#[derive(Debug, Clone)]
+pub struct SurfaceLocation {
+    /// The environment object.
+    pub object: String,
+    /// Its surface type (`plane`, `sphere`, ...).
+    pub kind: &'static str,
+    /// The location variable u (on the surface's manifold).
+    pub u: Vec<f64>,
+    /// O(u), world.
+    pub point_world: Vector3<f64>,
+    /// The surface normal z(u), world.
+    pub normal_world: Vector3<f64>,
 }
 
 /// The posture of a robot at the solution.
@@ -111,6 +128,24 @@ impl PostureProblem {
             .collect()
     }
 
+    /// The location of surface contact `ci` at the point `x` of the problem.
+    fn surface_location(&self, x: &[f64], ci: usize) -> Option<SurfaceLocation> {
+        let v = (*self.surface_vars.get(ci)?)?;
+        let ContactGeometry::OnSurface { surface, .. } = self.spec.contacts[ci].geometry else {
+            return None;
+        };
+        let u = self.problem.variable_value(x, v).to_vec();
+        let (s, _) = crate::surfaces::contact_surface(&self.spec, surface).ok()?;
+        let (p, r) = crate::surfaces::location(&self.spec, surface, &u)?;
+        Some(SurfaceLocation {
+            object: self.spec.environment[surface].name.clone(),
+            kind: s.kind_name(),
+            u,
+            point_world: p,
+            normal_world: r.column(2).into_owned(),
+        })
+    }
+
     /// Reads robots' postures and contact wrenches from a solver result.
     pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
         let x = &r.x;
@@ -185,13 +220,18 @@ impl PostureProblem {
                     point_forces.push((pw, fk));
                 }
             }
-            let (normal, mu) = match c.support {
+            let (mut normal, mu) = match c.support {
                 Support::Unilateral { normal, friction } => (
                     Some(normal.normalize()),
                     Some(friction.map_or(0.0, |(m, _)| m)),
                 ),
                 Support::Bilateral => (None, None),
             };
+            let surface = self.surface_location(x, ci);
+            if let (Some(n), Some(s)) = (normal.as_mut(), &surface) {
+                // On a curved surface the normal is the one at the solution's location.
+                *n = s.normal_world;
+            }
             contacts.push(ContactWrench {
                 name: c.name.clone(),
                 robot: rs.name.clone(),
@@ -202,6 +242,7 @@ impl PostureProblem {
                 normal_world: normal,
                 friction_coefficient: mu,
                 point_forces,
+                surface,
             });
         }
         let worst = if r.status.is_converged() {
@@ -284,6 +325,9 @@ impl PostureSolution {
                 }
                 if let Some(mu) = c.friction_coefficient {
                     o.insert("friction_coefficient".into(), json!(mu));
+                }
+                if let Some(s) = &c.surface {
+                    o.insert("surface".into(), json!({"object": s.object, "type": s.kind, "u": s.u, "point_world": s.point_world.as_slice(), "normal_world": s.normal_world.as_slice()}));
                 }
                 if !c.point_forces.is_empty() {
                     let pts: Vec<Value> = c.point_forces.iter().map(|(p, f)| json!({"point_world": p.as_slice(), "force_world": f.as_slice()})).collect();

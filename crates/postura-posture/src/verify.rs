@@ -162,7 +162,7 @@ pub struct Check {
 }
 
 impl Check {
-    fn new(
+    pub(crate) fn new(
         kind: CheckKind,
         subject: impl Into<String>,
         worst: impl Into<String>,
@@ -183,7 +183,11 @@ impl Check {
         }
     }
 
-    fn failed(kind: CheckKind, subject: impl Into<String>, note: impl Into<String>) -> Check {
+    pub(crate) fn failed(
+        kind: CheckKind,
+        subject: impl Into<String>,
+        note: impl Into<String>,
+    ) -> Check {
         let mut c = Check::new(kind, subject, "", f64::NAN, 0.0, "");
         c.note = note.into();
         c
@@ -330,6 +334,8 @@ struct ContactState {
     /// (world point, force) per corner, or the single force at the origin.
     forces: Vec<(Vector3<f64>, Vector3<f64>)>,
     couple: Vector3<f64>,
+    /// The reported location of a surface contact.
+    surface: Option<crate::solution::SurfaceLocation>,
 }
 
 fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &mut Vec<Check>) {
@@ -563,6 +569,7 @@ fn contact_state(
         rotation,
         forces,
         couple,
+        surface: rep.surface.clone(),
     })
 }
 
@@ -648,7 +655,19 @@ fn contact_checks(
 ) {
     let subject = format!("contact '{}'", c.name);
     let corners = matches!(c.wrench, WrenchModel::Corners(_));
+    let mut surface_normal = None;
     match &c.geometry {
+        ContactGeometry::OnSurface { surface, .. } => {
+            let z = s.rotation.column(2).into_owned();
+            let rep = s.surface.as_ref();
+            surface_normal = crate::verify_surface::surface_checks(
+                spec, *surface, &subject, &s.origin, &z, rep, tol, out,
+            );
+            if let (Some(pl), true) = (surface_plane(spec, *surface), corners) {
+                let pts = point_names(s, true);
+                plane_checks(&subject, &pl, &pts[1..], &pts[1..], tol, out);
+            }
+        }
         ContactGeometry::Planar { surface } | ContactGeometry::PointOnPlane { surface } => {
             let Some(pl) = surface_plane(spec, *surface) else {
                 out.push(Check::failed(
@@ -700,7 +719,7 @@ fn contact_checks(
         }
     }
     if let Support::Unilateral { normal, friction } = c.support {
-        let n = normal.normalize();
+        let n = surface_normal.unwrap_or(normal).normalize();
         let mu = friction.map_or(0.0, |(m, _)| m);
         let model = &spec.robots[c.robot].model;
         let scale = (model.total_mass() * model.gravity().norm()).max(1.0);
@@ -1114,7 +1133,7 @@ fn environment_collision(at: &RobotAt<'_>, cm: &CollisionModel, oi: usize, eps: 
         .iter()
         .filter(|c| {
             c.robot == ri
-                && matches!(c.geometry, ContactGeometry::Planar { surface } | ContactGeometry::PointOnPlane { surface } if surface == oi)
+                && matches!(c.geometry, ContactGeometry::Planar { surface } | ContactGeometry::PointOnPlane { surface } | ContactGeometry::OnSurface { surface, .. } if surface == oi)
         })
         .map(|c| model.links()[c.link].node)
         .collect();
@@ -1144,6 +1163,13 @@ fn environment_collision(at: &RobotAt<'_>, cm: &CollisionModel, oi: usize, eps: 
                         )
                     }
                 }
+            }
+            EnvShape::Surface { .. } => {
+                return Check::failed(
+                    CheckKind::EnvironmentCollision,
+                    subject,
+                    "a parametric surface has no collision shape",
+                )
             }
         };
         let v = eps - d;

@@ -5,8 +5,8 @@
 //! check at a time. The infeasible example fails with a clear status.
 use nalgebra::{Matrix3, Vector3};
 use postura_posture::{
-    load_scenario, verify, CheckKind, PostureSolution, PostureSpec, ScenarioOptions, TaskSpec,
-    VerificationReport, VerifyTolerances,
+    load_scenario, verify, CheckKind, ContactGeometry, EnvShape, PostureSolution, PostureSpec,
+    ScenarioOptions, TaskSpec, VerificationReport, VerifyTolerances,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -274,6 +274,85 @@ fn humanoid_two_hands_verifies() {
 }
 
 #[test]
+fn humanoid_surfaces_verifies_with_the_locations_the_solver_chose() {
+    let root = builtin_root();
+    let sol = solve_example("humanoid_surfaces.toml", &root);
+    let report = assert_verified("humanoid_surfaces", &sol);
+    assert!(report.of_kind(CheckKind::ContactOrientation).count() >= 2);
+    assert!(report.of_kind(CheckKind::ContactInBounds).count() >= 1);
+    for name in ["left_foot", "right_hand"] {
+        let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
+        let s = c.surface.as_ref().expect("a surface location");
+        assert!((s.point_world - c.point_world).norm() < 1e-6, "{name}");
+        // The location is the solver's: it moved from where the contact started.
+        let ContactGeometry::OnSurface {
+            start: Some(u0), ..
+        } = &sol
+            .spec
+            .contacts
+            .iter()
+            .find(|x| x.name == name)
+            .unwrap()
+            .geometry
+        else {
+            panic!("{name}: not a surface contact with its start");
+        };
+        let moved: f64 = u0.iter().zip(&s.u).map(|(a, b)| (a - b).abs()).sum();
+        assert!(moved > 1e-3, "{name}: u stayed at {u0:?}");
+        eprintln!(
+            "{name}: {} u = {:?}, point {:?}",
+            s.kind, s.u, s.point_world
+        );
+    }
+    let hand = sol
+        .contacts
+        .iter()
+        .find(|c| c.name == "right_hand")
+        .unwrap();
+    let json = sol.to_json();
+    assert_eq!(json["contacts"][2]["surface"]["type"], "sphere");
+    assert_eq!(
+        json["contacts"][2]["surface"]["u"]
+            .as_array()
+            .map(|a| a.len()),
+        Some(3)
+    );
+    assert!(
+        (hand.normal_world.unwrap() - hand.surface.as_ref().unwrap().normal_world).norm() < 1e-12
+    );
+    // The ball moved by 1 mm: the hand is off its surface.
+    let s = with_spec(&sol, |spec| {
+        let o = spec
+            .environment
+            .iter_mut()
+            .find(|o| o.name == "ball")
+            .unwrap();
+        if let EnvShape::Solid(w) = &mut o.shape {
+            w.translation.x += 1e-3;
+        }
+    });
+    assert_fails("ball moved", &s, CheckKind::ContactOnSurface, "right_hand");
+    // A reported location 1 mm away from the hand.
+    let mut s = sol.clone();
+    contact(&mut s, "right_hand")
+        .surface
+        .as_mut()
+        .unwrap()
+        .point_world
+        .z += 1e-3;
+    assert_fails(
+        "reported location",
+        &s,
+        CheckKind::ContactReport,
+        "right_hand",
+    );
+    // A hand force pulling off the ball.
+    let mut s = sol.clone();
+    scale_forces(&mut s, "right_hand", -1.0);
+    assert_fails("pulling hand", &s, CheckKind::Unilaterality, "right_hand");
+}
+
+#[test]
 fn shared_robot_examples_verify() {
     let Some(root) = robots_root() else {
         return;
@@ -303,6 +382,7 @@ fn every_example_is_covered() {
     names.sort();
     let covered = [
         "g1_standing.toml",
+        "humanoid_surfaces.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
         "infeasible_two_walls.toml",

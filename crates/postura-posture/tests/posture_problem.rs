@@ -484,3 +484,150 @@ fn a_failed_posture_solve_falls_back_and_reports_the_failed_attempt() {
         sol.summary()
     );
 }
+
+#[test]
+fn surface_contact_derivatives_match_finite_differences() {
+    // Contact-location variables on every surface kind (Sec. V-A): a sole on a bounded
+    // plane (R²), hands on a sphere (S², exact cone) and a superellipsoid (S², pyramid),
+    // a foot on a capsule (S²), a bilateral wrench on a segment (R) and a force on a
+    // cylinder (R²).
+    let text = r#"
+[[robot]]
+name = "h"
+urdf = "builtin:humanoid"
+
+[[object]]
+name = "step"
+type = "plane"
+point = [0, 0.1, 0]
+normal = [0, 0, 1]
+half_extents = [0.3, 0.2]
+
+[[object]]
+name = "ball"
+type = "sphere"
+center = [0.4, -0.3, 0.9]
+radius = 0.15
+
+[[object]]
+name = "crate"
+type = "superellipsoid"
+center = [0.5, 0.4, 0.8]
+rotation_wxyz = [0.9238795325112867, 0, 0, 0.3826834323650898]
+half_extents = [0.2, 0.15, 0.2]
+exponents = [6, 4]
+
+[[object]]
+name = "log"
+type = "capsule"
+center = [0.0, -0.1, -0.05]
+a = [-0.3, 0, 0]
+b = [0.3, 0, 0]
+radius = 0.05
+
+[[object]]
+name = "rung"
+type = "segment"
+a = [0.3, -0.5, 1.4]
+b = [0.3, 0.5, 1.4]
+
+[[object]]
+name = "pipe"
+type = "cylinder"
+a = [0.4, -0.6, 0.2]
+b = [0.4, -0.6, 1.8]
+radius = 0.04
+
+[[contact]]
+name = "lf"
+link = "left_sole"
+type = "surface"
+surface = "step"
+sole = [0.1, 0.05]
+
+[[contact]]
+name = "rh"
+link = "right_hand"
+type = "surface"
+surface = "ball"
+cone = "exact"
+
+[[contact]]
+name = "lh"
+link = "left_hand"
+type = "surface"
+surface = "crate"
+faces = 5
+
+[[contact]]
+name = "rf"
+link = "right_sole"
+type = "surface"
+surface = "log"
+friction = 0
+
+[[contact]]
+name = "head"
+link = "head"
+type = "surface"
+surface = "rung"
+wrench = "wrench"
+
+[[contact]]
+name = "elbow"
+link = "right_wrist_pitch_link"
+type = "surface"
+surface = "pipe"
+
+[[cost]]
+type = "posture"
+"#;
+    let spec = parse_scenario(text, "test.toml", &ScenarioOptions::default()).unwrap();
+    let pp = spec.build().unwrap();
+    let blocks: Vec<String> = pp
+        .problem()
+        .constraint_blocks()
+        .into_iter()
+        .map(|b| b.0)
+        .collect();
+    for c in ["lf", "rh", "lh", "rf", "head", "elbow"] {
+        let name = format!("{c} surface contact");
+        assert!(blocks.contains(&name), "no block '{name}' in {blocks:?}");
+    }
+    assert!(blocks.contains(&"rh friction on the surface".to_string()));
+    check_problem_derivatives(text);
+}
+
+#[test]
+fn surface_contact_errors_name_file_line_and_field() {
+    let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\n[[object]]\nname = \"ball\"\ntype = \"sphere\"\ncenter = [0, 0, 1]\nradius = 0.2\n\n";
+    // Corners on a sphere (line 15: the sole).
+    let e = error_of(&format!("{base}[[contact]]\nname = \"c\"\nlink = \"left_sole\"\ntype = \"surface\"\nsurface = \"ball\"\nsole = [0.1, 0.05]\n"));
+    assert!(
+        e.starts_with("s.toml:14:") && e.contains("contact[0] 'c'.sole") && e.contains("sphere"),
+        "{e}"
+    );
+    // An object that is no contact surface.
+    let e = error_of(&format!("{base}[[object]]\nname = \"b\"\ntype = \"box\"\ncenter = [0, 0, 0]\nhalf_extents = [1, 1, 1]\n\n[[contact]]\nname = \"c\"\nlink = \"left_sole\"\ntype = \"surface\"\nsurface = \"b\"\n"));
+    assert!(
+        e.starts_with("s.toml:21:") && e.contains(".surface") && e.contains("box"),
+        "{e}"
+    );
+    // A unilateral contact on a segment.
+    let e = error_of(&format!("{base}[[object]]\nname = \"bar\"\ntype = \"segment\"\na = [0, 0, 1]\nb = [0, 1, 1]\n\n[[contact]]\nname = \"c\"\nlink = \"left_hand\"\ntype = \"surface\"\nsurface = \"bar\"\nbilateral = false\n"));
+    assert!(
+        e.contains("contact[0] 'c'.bilateral") && e.contains("segment"),
+        "{e}"
+    );
+    // Bad superellipsoid exponents, and a collision margin on a contact-only surface.
+    let e = error_of(&format!("{base}[[object]]\nname = \"s\"\ntype = \"superellipsoid\"\ncenter = [0, 0, 0]\nhalf_extents = [1, 1, 1]\nexponents = [1, 4]\n"));
+    assert!(
+        e.starts_with("s.toml:13:") && e.contains("object[1] 's'.exponents"),
+        "{e}"
+    );
+    let e = error_of(&format!("{base}[[object]]\nname = \"s\"\ntype = \"cylinder\"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = 0.1\ncollision = 0.01\n"));
+    assert!(
+        e.contains("object[1] 's'.collision") && e.contains("contact surface only"),
+        "{e}"
+    );
+}

@@ -1,5 +1,6 @@
-//! `[[contact]]`: a robot link on a plane (`planar`, `point`) or at a world placement
-//! (`fixed`), with its contact points, friction cone and wrench variable.
+//! `[[contact]]`: a robot link on a plane (`planar`, `point`), at a world placement
+//! (`fixed`) or anywhere on an object's surface (`surface`, the solver choosing where),
+//! with its contact points, friction cone and wrench variable.
 
 use super::toml_types::ContactToml;
 use super::{link_frame, link_index, quat, robot_index, v, Ctx, ScenarioError};
@@ -72,10 +73,11 @@ pub(super) fn parse_contact(
         "planar" => planar(&cn, &spec.environment, corners, friction)?,
         "point" => point(&cn, &spec.environment, friction)?,
         "fixed" => fixed(&cn, corners, friction, &wrench_kind)?,
+        "surface" => on_surface(&cn, spec, corners, friction, &wrench_kind)?,
         other => {
             return cn.err(
                 "type",
-                format!("unknown contact type '{other}' (planar, point, fixed)"),
+                format!("unknown contact type '{other}' (planar, point, fixed, surface)"),
             )
         }
     };
@@ -357,5 +359,83 @@ fn fixed(
         },
         wrench,
         support,
+    ))
+}
+
+/// `surface`: the contact frame anywhere on the object `surface` (a plane, sphere,
+/// capsule, superellipsoid, cylinder or segment), located by a variable on the surface's
+/// manifold. With `sole`/`corners` (planes only), one unilateral force per corner;
+/// otherwise one force, unilateral with friction unless `bilateral` (a segment is always
+/// bilateral), or a force and couple with `wrench = "wrench"` (bilateral).
+fn on_surface(
+    cn: &Cnt<'_>,
+    spec: &PostureSpec,
+    corners: Option<Vec<Vector3<f64>>>,
+    friction: Option<(f64, ConeModel)>,
+    wrench_kind: &Option<(WrenchModel, usize)>,
+) -> Result<Parts, ScenarioError> {
+    let (ctx, c, f) = (cn.ctx, cn.c, &cn.f);
+    let Some(name) = &c.surface else {
+        return cn.err("surface", "required for a surface contact");
+    };
+    let at = name.span().start;
+    let Some(k) = spec
+        .environment
+        .iter()
+        .position(|o| &o.name == name.get_ref())
+    else {
+        return ctx.err(
+            at,
+            format!("{f}.surface"),
+            format!("unknown object '{}'", name.get_ref()),
+        );
+    };
+    let (s, place) = match crate::surfaces::contact_surface(spec, k) {
+        Ok(x) => x,
+        Err(m) => return ctx.err(at, format!("{f}.surface"), m),
+    };
+    let segment = matches!(s, postura_expr::Surface::Segment { .. });
+    let bilateral = c.bilateral.unwrap_or(segment);
+    if segment && !bilateral {
+        return cn.err(
+            "bilateral",
+            "a contact on a segment is bilateral (a segment has no normal)",
+        );
+    }
+    let geometry = ContactGeometry::OnSurface {
+        surface: k,
+        start: None,
+    };
+    if let Some(cs) = corners {
+        if !matches!(s, postura_expr::Surface::Plane { .. }) {
+            return cn.err(
+                if c.sole.is_some() { "sole" } else { "corners" },
+                format!(
+                    "corners need a plane surface, '{}' is a {}",
+                    name.get_ref(),
+                    s.kind_name()
+                ),
+            );
+        }
+        if bilateral {
+            return cn.err("bilateral", "a surface contact with corners is unilateral");
+        }
+        let normal = place.rotation * Vector3::z();
+        let support = Support::Unilateral { normal, friction };
+        return Ok((geometry, WrenchModel::Corners(cs), support));
+    }
+    if bilateral {
+        let w = match wrench_kind {
+            Some((WrenchModel::Wrench, _)) => WrenchModel::Wrench,
+            _ => WrenchModel::Force,
+        };
+        return Ok((geometry, w, Support::Bilateral));
+    }
+    // The normal at the starting location replaces this one when the problem is built.
+    let normal = place.rotation * Vector3::z();
+    Ok((
+        geometry,
+        WrenchModel::Force,
+        Support::Unilateral { normal, friction },
     ))
 }

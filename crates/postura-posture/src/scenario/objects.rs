@@ -1,5 +1,6 @@
-//! `[[object]]`: environment objects (plane, box, sphere, capsule, convex mesh), their
-//! collision threshold and the links they do not collide with.
+//! `[[object]]`: environment objects (plane, box, sphere, capsule, convex mesh, and the
+//! contact-only surfaces superellipsoid, cylinder and segment), their collision threshold
+//! and the links they do not collide with.
 
 use super::toml_types::ObjectToml;
 use super::{quat, v, Ctx, ScenarioError};
@@ -92,10 +93,19 @@ pub(super) fn parse_object(
             let (shape, center) = mesh(&obj)?;
             solid(shape, center)
         }
+        "superellipsoid" | "cylinder" | "segment" => {
+            if o.collision.is_some() {
+                return obj.err(
+                    "collision",
+                    format!("a {} is a contact surface only (no collision shape); add a box, sphere, capsule or mesh object for collision", o.kind.get_ref()),
+                );
+            }
+            parametric(&obj, rotation)?
+        }
         other => {
             return obj.err(
                 "type",
-                format!("unknown object type '{other}' (plane, box, sphere, capsule, mesh)"),
+                format!("unknown object type '{other}' (plane, box, sphere, capsule, mesh, superellipsoid, cylinder, segment)"),
             )
         }
     };
@@ -132,6 +142,9 @@ fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
         "sphere" => &["radius", "center", "rotation_wxyz"],
         "capsule" => &["a", "b", "radius", "center", "rotation_wxyz"],
         "mesh" => &["vertices", "file", "center", "rotation_wxyz"],
+        "superellipsoid" => &["half_extents", "exponents", "center", "rotation_wxyz"],
+        "cylinder" => &["a", "b", "radius"],
+        "segment" => &["a", "b"],
         _ => return None,
     };
     let given = [
@@ -146,6 +159,7 @@ fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
         ("b", o.b.is_some()),
         ("vertices", o.vertices.is_some()),
         ("file", o.file.is_some()),
+        ("exponents", o.exponents.is_some()),
     ];
     given
         .into_iter()
@@ -256,6 +270,67 @@ fn mesh(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
         Some(h) => Ok((h, o.center.map(v).unwrap_or_else(Vector3::zeros))),
         None => obj.err("vertices", "degenerate point set (no 3-D convex hull)"),
     }
+}
+
+/// A contact-only parametric surface (Sec. V-A): a superellipsoid (eq. 33) of
+/// `half_extents = [A, B, C]` and `exponents = [r, t]` at `center`, or the cylinder of
+/// `radius` or the segment around the axis `a`–`b`.
+fn parametric(obj: &Obj<'_>, rotation: Matrix3<f64>) -> Result<EnvShape, ScenarioError> {
+    let o = obj.o;
+    let (surface, r, origin) = match o.kind.get_ref().as_str() {
+        "superellipsoid" => {
+            let radii = match &o.half_extents {
+                Some(h) if h.len() == 3 && h.iter().all(|x| x.is_finite() && *x > 0.0) => {
+                    [h[0], h[1], h[2]]
+                }
+                _ => {
+                    return obj.err(
+                        "half_extents",
+                        "a superellipsoid takes 3 positive half axes [A, B, C]",
+                    )
+                }
+            };
+            let [r, t] = match o.exponents {
+                Some(e) if e.iter().all(|x| x.is_finite() && *x >= 2.0) => e,
+                Some(_) => return obj.err("exponents", "exponents [r, t] must be finite and ≥ 2"),
+                None => return obj.err("exponents", "required for a superellipsoid ([r, t])"),
+            };
+            let s = postura_expr::Surface::Superellipsoid { radii, r, t };
+            (s, rotation, obj.need3(o.center, "center")?)
+        }
+        kind => {
+            let (a, b) = (obj.need3(o.a, "a")?, obj.need3(o.b, "b")?);
+            let axis = b - a;
+            let h = 0.5 * axis.norm();
+            if !(h > 0.0) {
+                return obj.err("b", "the axis a–b has zero length");
+            }
+            let s = if kind == "cylinder" {
+                postura_expr::Surface::Cylinder {
+                    radius: obj.positive(o.radius, "radius")?,
+                    half_length: h,
+                }
+            } else {
+                postura_expr::Surface::Segment { half_length: h }
+            };
+            // The cylinder's axis is its frame's z, the segment's its x.
+            let r = if kind == "cylinder" {
+                postura_expr::surface::rotation_from_z(&(axis / (2.0 * h)))
+            } else {
+                let z = postura_expr::surface::rotation_from_z(&(axis / (2.0 * h)));
+                Matrix3::from_columns(&[
+                    z.column(2).into_owned(),
+                    z.column(0).into_owned(),
+                    z.column(1).into_owned(),
+                ])
+            };
+            (s, r, 0.5 * (a + b))
+        }
+    };
+    Ok(EnvShape::Surface {
+        surface,
+        placement: crate::entity::isometry(&r, &origin),
+    })
 }
 
 /// The (robot, link) pairs of `ignore_links`: each name is looked up in every robot

@@ -100,6 +100,7 @@ pub(super) struct ObjectToml {
     pub(super) b: Option<[f64; 3]>,
     pub(super) vertices: Option<Vec<[f64; 3]>>,
     pub(super) file: Option<Spanned<String>>,
+    pub(super) exponents: Option<[f64; 2]>,
     pub(super) collision: Option<f64>,
     #[serde(default)]
     pub(super) ignore_links: Vec<Spanned<String>>,

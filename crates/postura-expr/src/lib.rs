@@ -58,6 +58,7 @@ pub mod expr;
 pub mod function;
 pub mod geometry;
 mod graph;
+mod rotation_log;
 pub mod surface;
 mod tape;
 

@@ -255,10 +255,7 @@ impl Surface {
     }
 
     /// Point p(v̂), normal n(v̂) and their Jacobians with respect to v̂ (unit).
-    fn ray_point(
-        &self,
-        v: &Vector3<f64>,
-    ) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>, Matrix3<f64>) {
+    fn ray_point(&self, v: &Vector3<f64>) -> PointNormal {
         let id = Matrix3::identity();
         match *self {
             Surface::Sphere { radius } => (v * radius, id * radius, *v, id),
@@ -285,13 +282,11 @@ impl Surface {
     }
 }
 
+/// A point p and normal n of a surface with their Jacobians dp, dn.
+type PointNormal = (Vector3<f64>, Matrix3<f64>, Vector3<f64>, Matrix3<f64>);
+
 /// The capsule's ray point: on the cylinder part when |z| ≤ h there, else on a cap.
-#[allow(clippy::type_complexity)]
-fn capsule_ray(
-    v: &Vector3<f64>,
-    rho: f64,
-    h: f64,
-) -> (Vector3<f64>, Matrix3<f64>, Vector3<f64>, Matrix3<f64>) {
+fn capsule_ray(v: &Vector3<f64>, rho: f64, h: f64) -> PointNormal {
     let pxy = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.0));
     let rxy = v.x.hypot(v.y);
     if rxy > 0.0 && (rho / rxy * v.z).abs() <= h {
@@ -309,7 +304,7 @@ fn capsule_ray(
         let dalpha = c * (1.0 + b / d);
         let p = v * alpha;
         let dp = Matrix3::identity() * alpha + v * dalpha.transpose();
-        ((p), dp, (p - c) / rho, dp / rho)
+        (p, dp, (p - c) / rho, dp / rho)
     }
 }
 

@@ -661,7 +661,13 @@ fn contact_checks(
             let z = s.rotation.column(2).into_owned();
             let rep = s.surface.as_ref();
             surface_normal = crate::verify_surface::surface_checks(
-                spec, *surface, &subject, &s.origin, &z, rep, tol, out,
+                spec,
+                *surface,
+                &subject,
+                (&s.origin, &z),
+                rep,
+                tol,
+                out,
             );
             if let (Some(pl), true) = (surface_plane(spec, *surface), corners) {
                 let pts = point_names(s, true);

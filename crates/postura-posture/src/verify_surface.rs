@@ -76,13 +76,11 @@ fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vector3<f64>>) {
 /// The checks of a surface contact whose frame is at `origin` with z axis `z` (world,
 /// forward kinematics), reported at `reported`. Returns the surface normal at the contact
 /// (world) for the force checks.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn surface_checks(
     spec: &PostureSpec,
     surface: usize,
     subject: &str,
-    origin: &Vector3<f64>,
-    z: &Vector3<f64>,
+    (origin, z): (&Vector3<f64>, &Vector3<f64>),
     reported: Option<&SurfaceLocation>,
     tol: &VerifyTolerances,
     out: &mut Vec<Check>,

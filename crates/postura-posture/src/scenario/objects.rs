@@ -302,7 +302,7 @@ fn parametric(obj: &Obj<'_>, rotation: Matrix3<f64>) -> Result<EnvShape, Scenari
             let (a, b) = (obj.need3(o.a, "a")?, obj.need3(o.b, "b")?);
             let axis = b - a;
             let h = 0.5 * axis.norm();
-            if !(h > 0.0) {
+            if h.is_nan() || h <= 0.0 {
                 return obj.err("b", "the axis a–b has zero length");
             }
             let s = if kind == "cylinder" {

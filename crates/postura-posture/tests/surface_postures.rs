@@ -1,7 +1,8 @@
 //! Postures whose contact locations the solver chooses (paper Sec. V-A), solved and passed
 //! by the independent verifier: the built-in humanoid gripping a bar (a segment, the grasp
 //! point along it chosen) with one hand and pushing on a rounded crate (a superellipsoid,
-//! eq. 33) with the other; Talos with a gripper on a ball and a foot on a bounded plane.
+//! eq. 33) with the other; Talos with a gripper on a ball (a friction pyramid) and a foot
+//! on a bounded plane.
 use postura_posture::{
     parse_scenario, verify, CheckKind, PostureSolution, ScenarioOptions, VerifyTolerances,
 };
@@ -23,7 +24,10 @@ fn location(sol: &PostureSolution, name: &str) -> Vec<f64> {
     let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
     let s = c.surface.as_ref().expect("a surface location");
     assert!((s.point_world - c.point_world).norm() < 1e-6, "{name}");
-    eprintln!("{name}: {} u = {:?} at {:?}", s.kind, s.u, s.point_world);
+    eprintln!(
+        "{name}: {} u = {:?} at {:?}, force {:?}",
+        s.kind, s.u, s.point_world, c.force_world
+    );
     s.u.clone()
 }
 
@@ -150,7 +154,6 @@ link = "gripper_right_base_link"
 type = "surface"
 surface = "ball"
 friction = 0.5
-cone = "exact"
 
 [[cost]]
 type = "posture"

@@ -11,7 +11,6 @@
 use crate::error::RobotError;
 use crate::kinematics::Data;
 use crate::model::{CollisionMeshes, GeometrySpec, Model};
-use crate::stl::read_stl_vertices;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use parry3d_f64::math::{Matrix as PMat3, Pose as PPose, Rotation as PRot, Vector as PVec};
 use parry3d_f64::shape::{Ball, Capsule, ConvexPolyhedron, Cuboid, Shape};
@@ -176,24 +175,9 @@ fn read_mesh(model: &Model, link: &str, uri: &str) -> Result<Vec<Vector3<f64>>, 
     if path.is_dir() {
         return Err(bad(path, "is a directory, not a mesh file".into()));
     }
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase();
-    if ext != "stl" {
-        let what = match ext.as_str() {
-            "dae" => "COLLADA (.dae) is not supported yet",
-            "obj" => "OBJ is not supported yet",
-            _ => "unsupported mesh format",
-        };
-        return Err(bad(
-            path,
-            format!("{what}: only STL is read; give the link a primitive collision geometry, or skip unusable meshes explicitly"),
-        ));
-    }
-    let bytes = std::fs::read(&path).map_err(|e| bad(path.clone(), format!("cannot read: {e}")))?;
-    read_stl_vertices(&bytes).map_err(|reason| bad(path, reason))
+    crate::mesh::read_mesh_file(&path)
+        .map(|m| m.vertices)
+        .map_err(|reason| bad(path, reason))
 }
 
 /// Points sampling a collision element (element geometry mapped to the link frame).

@@ -7,6 +7,14 @@ pub enum RobotError {
     /// The URDF text could not be parsed.
     #[error("malformed URDF: {0}")]
     MalformedUrdf(String),
+    /// An MJCF (MuJoCo XML) file could not be used.
+    #[error("MJCF {file}: {message}")]
+    Mjcf {
+        /// The file (main model file or an included one).
+        file: PathBuf,
+        /// What is wrong, with the line where known.
+        message: String,
+    },
     /// The SRDF text could not be parsed.
     #[error("malformed SRDF: {0}")]
     MalformedSrdf(String),

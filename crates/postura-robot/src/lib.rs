@@ -34,6 +34,10 @@ pub mod collision;
 pub mod error;
 pub mod humanoid;
 pub mod kinematics;
+pub mod mesh;
+mod mjcf;
+mod mjcf_body;
+mod mjcf_export;
 pub mod model;
 pub mod posture;
 pub mod spatial;
@@ -49,9 +53,10 @@ pub use collision::{
 };
 pub use error::RobotError;
 pub use kinematics::Data;
+pub use mesh::{read_mesh_file, TriangleMesh, MESH_EXTENSIONS};
 pub use model::{
-    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind,
-    LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
+    CollisionElement, CollisionMeshes, CollisionSource, FixedJointInfo, GeometrySpec, JointInfo,
+    JointKind, LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};
@@ -102,7 +107,7 @@ pub fn load_robot_with(
             }),
         };
     }
-    Model::from_urdf_file(spec, &opts)
+    Model::from_file(spec, &opts)
 }
 
 /// The shared-data directory (robots, reference data, benchmark instances): the env var

@@ -170,8 +170,11 @@ pub struct LinkInfo {
     pub translation: Vector3<f64>,
     /// Inertial data (zero mass when the URDF gives none).
     pub inertial: LinkInertial,
-    /// Collision elements.
+    /// Collision elements (the visual elements instead when the model was loaded with
+    /// [`CollisionSource::Visual`]).
     pub collisions: Vec<CollisionElement>,
+    /// Visual elements (URDF `<visual>`; MJCF geoms that do not collide), for pictures.
+    pub visuals: Vec<CollisionElement>,
     /// Name of the joint (movable or fixed) whose child this link is; None for the root.
     pub parent_joint: Option<String>,
 }
@@ -191,6 +194,21 @@ pub struct LoadOptions {
     pub srdf_xml: Option<String>,
     /// What a collision mesh that cannot be used does (default: an error).
     pub collision_meshes: CollisionMeshes,
+    /// Which elements of each link are its collision geometry (default: its collision
+    /// elements).
+    pub collision_source: CollisionSource,
+}
+
+/// Which geometry of a link is used for collision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CollisionSource {
+    /// The link's collision elements (URDF `<collision>`, MJCF colliding geoms).
+    #[default]
+    Collision,
+    /// The link's visual elements (URDF `<visual>`), e.g. detailed meshes for
+    /// self-collision hulls when the collision elements are coarse primitives; a link
+    /// without visual elements keeps its collision elements.
+    Visual,
 }
 
 /// How collision meshes that cannot be used (missing, empty, corrupt, unreadable, not
@@ -214,6 +232,7 @@ impl Default for LoadOptions {
             mesh_root: None,
             srdf_xml: None,
             collision_meshes: CollisionMeshes::Require,
+            collision_source: CollisionSource::Collision,
         }
     }
 }
@@ -267,9 +286,73 @@ pub struct Model {
     pub(crate) manifold: ManifoldRef,
     pub(crate) warnings: Vec<String>,
     pub(crate) collision_meshes: CollisionMeshes,
+    /// Nearest ancestor node that carries a body of the description (the parent node,
+    /// except past the link-less nodes of an MJCF body with several joints).
+    pub(crate) body_parent: Vec<usize>,
+}
+
+/// The kinematic tree of a description, before inertias are merged into nodes.
+pub(crate) struct TreeParts {
+    pub name: String,
+    pub root: RootKind,
+    pub gravity: Vector3<f64>,
+    /// Parent node of every node (node 0: itself, unused).
+    pub parent: Vec<usize>,
+    /// See [`Model::body_parent`].
+    pub body_parent: Vec<usize>,
+    pub place_rot: Vec<Matrix3<f64>>,
+    pub place_trans: Vec<Vector3<f64>>,
+    /// Movable joint `j` moves node `j + 1`.
+    pub joints: Vec<JointInfo>,
+    pub fixed_joints: Vec<FixedJointInfo>,
+    pub links: Vec<LinkInfo>,
+    pub mesh_roots: Vec<PathBuf>,
 }
 
 impl Model {
+    /// Loads a robot description: MJCF for a `.xml` file (see [`crate::mjcf`]'s
+    /// conventions), else URDF; an SRDF in the options applies to both.
+    pub fn from_file(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Model, RobotError> {
+        let p = path.as_ref();
+        let is_xml = p
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("xml") || e.eq_ignore_ascii_case("mjcf"));
+        if is_xml {
+            Self::from_mjcf_file(p, options)
+        } else {
+            Self::from_urdf_file(p, options)
+        }
+    }
+
+    /// Loads an MJCF (MuJoCo XML) file: bodies, hinge and slide joints, a free joint as
+    /// the floating base, default classes, includes, inertials (or geom-derived ones),
+    /// geoms as collision elements, actuator torque limits, sites as frames, keyframes as
+    /// reference postures. What is left out is listed in [`Model::warnings`].
+    pub fn from_mjcf_file(
+        path: impl AsRef<Path>,
+        options: &LoadOptions,
+    ) -> Result<Model, RobotError> {
+        let mut m = crate::mjcf::load_file(path.as_ref(), options)?;
+        if let Some(srdf) = &options.srdf_xml {
+            m.apply_srdf(&Srdf::parse(srdf)?)?;
+        }
+        Ok(m)
+    }
+
+    /// Loads MJCF text (includes and meshes resolved against `dir`).
+    pub fn from_mjcf_str(
+        xml: &str,
+        dir: impl AsRef<Path>,
+        options: &LoadOptions,
+    ) -> Result<Model, RobotError> {
+        let dir = dir.as_ref();
+        let mut m = crate::mjcf::load_str(xml, &dir.join("(text)"), dir, options)?;
+        if let Some(srdf) = &options.srdf_xml {
+            m.apply_srdf(&Srdf::parse(srdf)?)?;
+        }
+        Ok(m)
+    }
+
     /// Loads a URDF file (see [`LoadOptions`]).
     pub fn from_urdf_file(
         path: impl AsRef<Path>,
@@ -323,11 +406,23 @@ impl Model {
             &without_limit,
         )?;
         m.collision_meshes = options.collision_meshes;
+        m.apply_collision_source(options.collision_source);
         if let Some(srdf) = &options.srdf_xml {
             let s = Srdf::parse(srdf)?;
             m.apply_srdf(&s)?;
         }
         Ok(m)
+    }
+
+    /// Uses the visual elements as collision geometry under [`CollisionSource::Visual`].
+    pub(crate) fn apply_collision_source(&mut self, source: CollisionSource) {
+        if source == CollisionSource::Visual {
+            for l in &mut self.links {
+                if !l.visuals.is_empty() {
+                    l.collisions = l.visuals.clone();
+                }
+            }
+        }
     }
 
     /// This model with an SRDF applied (see [`LoadOptions::srdf_xml`]).
@@ -540,10 +635,11 @@ impl Model {
     pub fn disabled_collision_pairs(&self) -> &[(usize, usize)] {
         &self.disabled_pairs
     }
-    /// True when two links are attached to the same node or to nodes joined by one joint.
+    /// True when two links are attached to the same node or to nodes joined by one joint
+    /// (or, in MJCF, by the joints of one body).
     pub fn links_adjacent(&self, a: usize, b: usize) -> bool {
         let (na, nb) = (self.links[a].node, self.links[b].node);
-        na == nb || (na > 0 && self.parent[na] == nb) || (nb > 0 && self.parent[nb] == na)
+        na == nb || (na > 0 && self.body_parent[na] == nb) || (nb > 0 && self.body_parent[nb] == na)
     }
     /// Named reference postures from the SRDF (e.g. "half_sitting"), as configurations
     /// (base at the identity).
@@ -712,6 +808,79 @@ impl Model {
     /// Wraps the model in an `Arc`.
     pub fn into_shared(self) -> Arc<Model> {
         Arc::new(self)
+    }
+
+    /// The model of a kinematic tree (nodes in depth-first pre-order): subtree ranges,
+    /// and each node's links merged into one mass, centre of mass and inertia.
+    pub(crate) fn assemble(t: TreeParts) -> Model {
+        let n = t.parent.len();
+        let mut subtree_end: Vec<usize> = (1..=n).collect();
+        for i in (1..n).rev() {
+            let p = t.parent[i];
+            subtree_end[p] = subtree_end[p].max(subtree_end[i]);
+        }
+        let mut node_mass = vec![0.0; n];
+        let mut first = vec![Vector3::zeros(); n];
+        for l in &t.links {
+            node_mass[l.node] += l.inertial.mass;
+            first[l.node] += l.inertial.mass * (l.translation + l.rotation * l.inertial.com);
+        }
+        let node_com: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                if node_mass[i] > 0.0 {
+                    first[i] / node_mass[i]
+                } else {
+                    Vector3::zeros()
+                }
+            })
+            .collect();
+        let mut node_inertia = vec![Matrix3::zeros(); n];
+        for l in &t.links {
+            let c = l.translation + l.rotation * l.inertial.com;
+            let d = c - node_com[l.node];
+            let m = l.inertial.mass;
+            node_inertia[l.node] += l.rotation * l.inertial.inertia * l.rotation.transpose()
+                + m * (Matrix3::identity() * d.norm_squared() - d * d.transpose());
+        }
+        let link_by_name = t
+            .links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.clone(), i))
+            .collect();
+        let joint_by_name = t
+            .joints
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.name.clone(), i))
+            .collect();
+        let mut m = Model {
+            name: t.name,
+            root: t.root,
+            gravity: t.gravity,
+            parent: t.parent,
+            place_rot: t.place_rot,
+            place_trans: t.place_trans,
+            subtree_end,
+            node_mass,
+            node_com,
+            node_inertia,
+            subtree_mass: Vec::new(),
+            joints: t.joints,
+            fixed_joints: t.fixed_joints,
+            links: t.links,
+            link_by_name,
+            joint_by_name,
+            disabled_pairs: Vec::new(),
+            postures: Vec::new(),
+            mesh_roots: t.mesh_roots,
+            manifold: make::real(0),
+            warnings: Vec::new(),
+            collision_meshes: Default::default(),
+            body_parent: t.body_parent,
+        };
+        m.finish();
+        m
     }
 
     pub(crate) fn finish(&mut self) {

@@ -2,7 +2,7 @@
 use crate::error::RobotError;
 use crate::model::{
     CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
-    Model, RootKind,
+    Model, RootKind, TreeParts,
 };
 use crate::spatial::rpy_to_matrix;
 use nalgebra::{Matrix3, Vector3};
@@ -297,6 +297,15 @@ pub(crate) fn build_model(
                 geometry: geometry(&name, &col.geometry)?,
             });
         }
+        let mut visuals = Vec::new();
+        for vis in &l.visual {
+            let (r, t) = pose(|| format!("visual origin of link `{name}`"), &vis.origin)?;
+            visuals.push(CollisionElement {
+                rotation: r,
+                translation: t,
+                geometry: geometry(&name, &vis.geometry)?,
+            });
+        }
         links[li] = Some(LinkInfo {
             name: name.clone(),
             node,
@@ -304,6 +313,7 @@ pub(crate) fn build_model(
             translation: trans,
             inertial,
             collisions,
+            visuals,
             parent_joint: pj,
         });
         for &ji in children[li].iter().rev() {
@@ -403,65 +413,17 @@ pub(crate) fn build_model(
             }
         }
     }
-    let n = parent.len();
-    let mut subtree_end: Vec<usize> = (1..=n).collect();
-    for i in (1..n).rev() {
-        let p = parent[i];
-        subtree_end[p] = subtree_end[p].max(subtree_end[i]);
-    }
-    // Merge link inertias into their nodes.
-    let mut node_mass = vec![0.0; n];
-    let mut first = vec![Vector3::zeros(); n];
-    for l in &out_links {
-        node_mass[l.node] += l.inertial.mass;
-        first[l.node] += l.inertial.mass * (l.translation + l.rotation * l.inertial.com);
-    }
-    let node_com: Vec<Vector3<f64>> = (0..n)
-        .map(|i| {
-            if node_mass[i] > 0.0 {
-                first[i] / node_mass[i]
-            } else {
-                Vector3::zeros()
-            }
-        })
-        .collect();
-    let mut node_inertia = vec![Matrix3::zeros(); n];
-    for l in &out_links {
-        let c = l.translation + l.rotation * l.inertial.com;
-        let d = c - node_com[l.node];
-        let m = l.inertial.mass;
-        node_inertia[l.node] += l.rotation * l.inertial.inertia * l.rotation.transpose()
-            + m * (Matrix3::identity() * d.norm_squared() - d * d.transpose());
-    }
-    let joint_by_name = joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| (j.name.clone(), i))
-        .collect();
-    let mut m = Model {
+    Ok(Model::assemble(TreeParts {
         name: robot.name.clone(),
         root,
         gravity,
+        body_parent: parent.clone(),
         parent,
         place_rot,
         place_trans,
-        subtree_end,
-        node_mass,
-        node_com,
-        node_inertia,
-        subtree_mass: Vec::new(),
         joints,
         fixed_joints,
         links: out_links,
-        link_by_name,
-        joint_by_name,
-        disabled_pairs: Vec::new(),
-        postures: Vec::new(),
         mesh_roots,
-        manifold: postura_manifold::make::real(0),
-        warnings: Vec::new(),
-        collision_meshes: Default::default(),
-    };
-    m.finish();
-    Ok(m)
+    }))
 }

@@ -167,6 +167,69 @@ pub(crate) fn check_nesting(tags: &[Tag<'_>]) -> Result<(), String> {
     }
 }
 
+/// An element of a document tree built from the tags (attributes and children; text
+/// content is not kept: MJCF carries everything in attributes).
+#[derive(Debug, Clone)]
+pub(crate) struct Element {
+    /// Element name.
+    pub name: String,
+    /// Attributes in document order, values unescaped.
+    pub attrs: Vec<(String, String)>,
+    /// Child elements in document order.
+    pub children: Vec<Element>,
+    /// 1-based line of the start tag.
+    pub line: usize,
+}
+
+impl Element {
+    /// The value of attribute `k`, if present.
+    pub fn attr(&self, k: &str) -> Option<&str> {
+        self.attrs
+            .iter()
+            .find(|(a, _)| a == k)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// The root element of `text` (nesting checked as by [`check_nesting`]).
+pub(crate) fn tree(text: &str) -> Result<Element, String> {
+    let tags = tags(text)?;
+    check_nesting(&tags)?;
+    let mut stack: Vec<Element> = Vec::new();
+    let mut root: Option<Element> = None;
+    let mut place = |e: Element, stack: &mut Vec<Element>| -> Result<(), String> {
+        match stack.last_mut() {
+            Some(p) => p.children.push(e),
+            None if root.is_some() => return Err("several root elements".into()),
+            None => root = Some(e),
+        }
+        Ok(())
+    };
+    for t in tags {
+        if t.closing {
+            let done = stack.pop().ok_or("unbalanced end tag")?;
+            place(done, &mut stack)?;
+            continue;
+        }
+        let e = Element {
+            name: t.name.to_string(),
+            attrs: t
+                .attrs
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            children: Vec::new(),
+            line: t.line,
+        };
+        if t.self_closing {
+            place(e, &mut stack)?;
+        } else {
+            stack.push(e);
+        }
+    }
+    root.ok_or_else(|| "no element".to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,6 +250,16 @@ mod tests {
         let err = check_nesting(&tags(&text).unwrap()).unwrap_err();
         assert!(err.contains(&format!("line {n}")), "{err}");
         assert!(err.contains("nested deeper"), "{err}");
+    }
+
+    #[test]
+    fn tree_nests_children_in_order() {
+        let r = tree("<a k='1'><b/><c><d/></c></a>").unwrap();
+        assert_eq!(r.attr("k"), Some("1"));
+        let names: Vec<_> = r.children.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["b", "c"]);
+        assert_eq!(r.children[1].children[0].name, "d");
+        assert!(tree("<a/><b/>").is_err());
     }
 
     #[test]

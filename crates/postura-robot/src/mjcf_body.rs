@@ -1,0 +1,1037 @@
+//! The MJCF body tree → [`Model`]: bodies as links, hinge and slide joints as nodes
+//! (a body with several joints gets one node per joint, chained at their anchors, with
+//! link-less frames named `BODY/JOINT` in between), the free joint as the floating base,
+//! sites as frame links, geoms as collision elements and, where MuJoCo infers it, as
+//! the source of the body's mass and inertia; actuators give the torque limits.
+use crate::error::RobotError;
+use crate::mjcf::{is_actuator, z_to_vec, Doc, FromGeom};
+use crate::model::{
+    CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
+    LoadOptions, Model, RootKind, TreeParts,
+};
+use crate::xml::Element;
+use nalgebra::{Matrix3, Vector3};
+use std::collections::HashMap;
+use std::f64::consts::PI;
+use std::path::Path;
+
+/// Elements inside `<body>` that carry nothing for statics or collision.
+const VISUAL_IN_BODY: &[&str] = &["camera", "light"];
+/// Top-level sections that carry nothing for statics or collision.
+const VISUAL_SECTIONS: &[&str] = &[
+    "compiler",
+    "default",
+    "asset",
+    "visual",
+    "statistic",
+    "size",
+    "custom",
+    "sensor",
+    "worldbody",
+    "actuator",
+    "contact",
+    "keyframe",
+    "option",
+    "extension",
+];
+
+/// A geom as the model needs it: placement in the body frame, shape, mass.
+struct Geom {
+    rot: Matrix3<f64>,
+    pos: Vector3<f64>,
+    spec: Option<GeometrySpec>,
+    mass: f64,
+    /// Inertia about the geom's centre of mass, geom axes.
+    inertia: Matrix3<f64>,
+    /// Centre of mass in the geom frame (non-zero for meshes).
+    com: Vector3<f64>,
+    contype: u32,
+    conaffinity: u32,
+}
+
+/// The tree being built.
+struct Builder<'d> {
+    doc: &'d mut Doc,
+    parent: Vec<usize>,
+    body_parent: Vec<usize>,
+    place_rot: Vec<Matrix3<f64>>,
+    place_trans: Vec<Vector3<f64>>,
+    joints: Vec<JointInfo>,
+    fixed: Vec<FixedJointInfo>,
+    links: Vec<LinkInfo>,
+    /// Joint index → (armature-free) MuJoCo `ref`, to map `<key qpos>`.
+    refs: Vec<f64>,
+    /// Geom collision filters of each link (for contype/conaffinity pair filtering).
+    filters: Vec<Vec<(u32, u32)>>,
+    stiff: Vec<String>,
+    /// Every body name (a site of the same name becomes link `site:NAME`).
+    body_names: std::collections::HashSet<String>,
+}
+
+fn collect_body_names(e: &Element, out: &mut std::collections::HashSet<String>) {
+    for c in &e.children {
+        if c.name == "body" {
+            if let Some(n) = c.attr("name") {
+                out.insert(n.to_string());
+            }
+            collect_body_names(c, out);
+        }
+    }
+}
+
+fn inertia_diag(a: f64, b: f64, c: f64) -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(a, b, c))
+}
+
+impl Builder<'_> {
+    /// A new link; returns its index.
+    #[allow(clippy::too_many_arguments)]
+    fn add_link(
+        &mut self,
+        name: String,
+        node: usize,
+        rot: Matrix3<f64>,
+        trans: Vector3<f64>,
+        inertial: LinkInertial,
+        collisions: Vec<CollisionElement>,
+        visuals: Vec<CollisionElement>,
+        parent_joint: Option<String>,
+    ) -> usize {
+        self.links.push(LinkInfo {
+            name,
+            node,
+            rotation: rot,
+            translation: trans,
+            inertial,
+            collisions,
+            visuals,
+            parent_joint,
+        });
+        self.filters.push(Vec::new());
+        self.links.len() - 1
+    }
+
+    fn massless() -> LinkInertial {
+        LinkInertial {
+            mass: 0.0,
+            com: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+        }
+    }
+
+    /// Reads a geom of body `body` (class `class`).
+    fn geom(&mut self, e: &Element, class: &str, body: &str) -> Result<Geom, RobotError> {
+        let d = &*self.doc;
+        let kind = d.get(e, class, "type").unwrap_or("sphere").to_string();
+        let size = d.nums(e, class, "size", 0)?.unwrap_or_default();
+        let sz = |i: usize| size.get(i).copied().unwrap_or(0.0);
+        let name = e.attr("name").map_or_else(
+            || format!("(unnamed, in body `{body}`)"),
+            |n| format!("`{n}`"),
+        );
+        let (mut rot, mut pos) = (
+            d.orientation(e, class)?,
+            d.vec3(e, class, "pos", Vector3::zeros())?,
+        );
+        let mut half = sz(1);
+        if let Some(ft) = d.nums(e, class, "fromto", 6)? {
+            let (a, b) = (
+                Vector3::new(ft[0], ft[1], ft[2]),
+                Vector3::new(ft[3], ft[4], ft[5]),
+            );
+            pos = 0.5 * (a + b);
+            rot = z_to_vec(&(b - a)).ok_or_else(|| d.err(e, "fromto with equal ends"))?;
+            half = 0.5 * (b - a).norm();
+            if kind == "box" || kind == "ellipsoid" {
+                half = 0.5 * (b - a).norm();
+            }
+        }
+        let bad = |what: &str| d.err(e, format!("geom {name}: {what}"));
+        let r = sz(0);
+        let mut unsupported = None;
+        // (volume, inertia per unit mass, com in geom frame, collision shape)
+        let (volume, unit_inertia, com, spec) = match kind.as_str() {
+            "sphere" => (
+                4.0 / 3.0 * PI * r.powi(3),
+                inertia_diag(0.4 * r * r, 0.4 * r * r, 0.4 * r * r),
+                Vector3::zeros(),
+                Some(GeometrySpec::Sphere { radius: r }),
+            ),
+            "capsule" => {
+                let h = 2.0 * half;
+                let (vs, vc) = (4.0 / 3.0 * PI * r.powi(3), PI * r * r * h);
+                let (ms, mc) = (vs / (vs + vc), vc / (vs + vc));
+                let axial = mc * r * r / 2.0 + ms * 0.4 * r * r;
+                let side = mc * (3.0 * r * r + h * h) / 12.0
+                    + ms * (0.4 * r * r + h * (3.0 * r + 2.0 * h) / 8.0);
+                (
+                    vs + vc,
+                    inertia_diag(side, side, axial),
+                    Vector3::zeros(),
+                    Some(GeometrySpec::Capsule {
+                        radius: r,
+                        length: h,
+                    }),
+                )
+            }
+            "cylinder" => {
+                let h = 2.0 * half;
+                let side = (3.0 * r * r + h * h) / 12.0;
+                (
+                    PI * r * r * h,
+                    inertia_diag(side, side, r * r / 2.0),
+                    Vector3::zeros(),
+                    Some(GeometrySpec::Cylinder {
+                        radius: r,
+                        length: h,
+                    }),
+                )
+            }
+            "box" | "ellipsoid" => {
+                let s = Vector3::new(
+                    sz(0),
+                    sz(1),
+                    if d.get(e, class, "fromto").is_some() {
+                        half
+                    } else {
+                        sz(2)
+                    },
+                );
+                let (v, k) = if kind == "box" {
+                    (8.0 * s.x * s.y * s.z, 1.0 / 3.0)
+                } else {
+                    (4.0 / 3.0 * PI * s.x * s.y * s.z, 0.2)
+                };
+                let i = inertia_diag(
+                    k * (s.y * s.y + s.z * s.z),
+                    k * (s.x * s.x + s.z * s.z),
+                    k * (s.x * s.x + s.y * s.y),
+                );
+                let spec = (kind == "box").then_some(GeometrySpec::Box { half_extents: s });
+                (v, i, Vector3::zeros(), spec)
+            }
+            "mesh" => {
+                let m = d
+                    .get(e, class, "mesh")
+                    .ok_or_else(|| bad("type mesh without mesh="))?;
+                let (path, scale) = d
+                    .meshes
+                    .get(m)
+                    .cloned()
+                    .ok_or_else(|| bad(&format!("mesh `{m}` not among the assets")))?;
+                let tri = crate::mesh::read_mesh_file(&path)
+                    .map_err(|reason| RobotError::BadMesh {
+                        link: body.to_string(),
+                        path: path.clone(),
+                        reason,
+                    })?
+                    .scaled(&scale);
+                let (v, c, i) = mesh_mass_properties(&tri);
+                let spec = GeometrySpec::Mesh {
+                    uri: path.to_string_lossy().into_owned(),
+                    scale,
+                };
+                (v, i, c, Some(spec))
+            }
+            other => {
+                unsupported = Some(format!("{other} geoms (not used for collision or mass)"));
+                (0.0, Matrix3::zeros(), Vector3::zeros(), None)
+            }
+        };
+        if let Some(c) = unsupported {
+            self.doc.ignore(&c, name.clone());
+        }
+        let d = &*self.doc;
+        let bad = |what: &str| d.err(e, format!("geom {name}: {what}"));
+        if spec.is_some() && !(size.iter().all(|s| *s >= 0.0)) {
+            return Err(bad("negative size"));
+        }
+        let mass = match d.nums(e, class, "mass", 1)? {
+            Some(m) => m[0],
+            None => d.nums(e, class, "density", 1)?.map_or(1000.0, |v| v[0]) * volume,
+        };
+        if !(mass.is_finite() && mass >= 0.0) {
+            return Err(bad("negative mass"));
+        }
+        let int = |k: &str| -> Result<u32, RobotError> {
+            d.get(e, class, k).map_or(Ok(1), |s| {
+                s.trim().parse().map_err(|_| bad(&format!("{k}=\"{s}\"")))
+            })
+        };
+        let (contype, conaffinity) = (int("contype")?, int("conaffinity")?);
+        if kind == "ellipsoid" && contype | conaffinity != 0 {
+            self.doc
+                .ignore("ellipsoid geoms (mass kept, not used for collision)", name);
+        }
+        Ok(Geom {
+            rot,
+            pos,
+            spec,
+            mass,
+            inertia: unit_inertia * mass,
+            com,
+            contype,
+            conaffinity,
+        })
+    }
+}
+
+/// Volume, centre of mass and inertia per unit mass (about the centre of mass) of a
+/// closed triangle mesh, by signed tetrahedra from the origin.
+fn mesh_mass_properties(m: &crate::mesh::TriangleMesh) -> (f64, Vector3<f64>, Matrix3<f64>) {
+    let mut vol = 0.0;
+    let mut first = Vector3::zeros();
+    let mut second = Matrix3::zeros(); // ∫ p pᵀ dV
+    for t in &m.triangles {
+        let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+        let v = a.dot(&b.cross(&c)) / 6.0;
+        vol += v;
+        first += v * (a + b + c) / 4.0;
+        let s = a + b + c;
+        second += v / 20.0
+            * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
+    }
+    if vol.abs() < 1e-18 {
+        return (0.0, Vector3::zeros(), Matrix3::zeros());
+    }
+    let com = first / vol;
+    let cov = second / vol - com * com.transpose();
+    let inertia = Matrix3::identity() * cov.trace() - cov;
+    (vol.abs(), com, inertia)
+}
+
+/// Mass, centre of mass and inertia (body frame) of a set of geoms.
+fn combine(geoms: &[Geom]) -> LinkInertial {
+    let mass: f64 = geoms.iter().map(|g| g.mass).sum();
+    if mass <= 0.0 {
+        return Builder::massless();
+    }
+    let c = geoms
+        .iter()
+        .map(|g| g.mass * (g.pos + g.rot * g.com))
+        .sum::<Vector3<f64>>()
+        / mass;
+    let mut i = Matrix3::zeros();
+    for g in geoms {
+        let d = g.pos + g.rot * g.com - c;
+        i += g.rot * g.inertia * g.rot.transpose()
+            + g.mass * (Matrix3::identity() * d.norm_squared() - d * d.transpose());
+    }
+    LinkInertial {
+        mass,
+        com: c,
+        inertia: i,
+    }
+}
+
+impl Builder<'_> {
+    /// The `<inertial>` of a body, if any.
+    fn inertial(&self, e: &Element) -> Result<Option<LinkInertial>, RobotError> {
+        let Some(i) = e.children.iter().find(|c| c.name == "inertial") else {
+            return Ok(None);
+        };
+        let d = &*self.doc;
+        let mass = d
+            .nums(i, "main", "mass", 1)?
+            .ok_or_else(|| d.err(i, "mass missing"))?[0];
+        let pos = d.vec3(i, "main", "pos", Vector3::zeros())?;
+        let local = match (
+            d.nums(i, "main", "diaginertia", 3)?,
+            d.nums(i, "main", "fullinertia", 6)?,
+        ) {
+            (Some(v), None) => inertia_diag(v[0], v[1], v[2]),
+            (None, Some(v)) => Matrix3::new(v[0], v[3], v[4], v[3], v[1], v[5], v[4], v[5], v[2]),
+            (None, None) => Matrix3::zeros(),
+            _ => return Err(d.err(i, "both diaginertia and fullinertia")),
+        };
+        if !(mass >= 0.0) {
+            return Err(d.err(i, format!("mass {mass}")));
+        }
+        let r = d.orientation(i, "main")?;
+        Ok(Some(LinkInertial {
+            mass,
+            com: pos,
+            inertia: r * local * r.transpose(),
+        }))
+    }
+
+    /// Adds body `e` (and its subtree) under link `parent_link` (on node
+    /// `parent_node`), the body frame at (`rot`, `trans`) in that node's frame.
+    fn body(
+        &mut self,
+        e: &Element,
+        parent_link: usize,
+        mut rot: Matrix3<f64>,
+        mut trans: Vector3<f64>,
+        childclass: &str,
+    ) -> Result<(), RobotError> {
+        let name = e
+            .attr("name")
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("body@line{}", e.line));
+        let class = e.attr("childclass").unwrap_or(childclass).to_string();
+        let parent_node = self.links[parent_link].node;
+        let mut node = parent_node;
+        let mut prev_link = parent_link;
+        let joints: Vec<&Element> = e
+            .children
+            .iter()
+            .filter(|c| c.name == "joint" || c.name == "freejoint")
+            .collect();
+        let mut last_joint = None;
+        for (k, j) in joints.iter().enumerate() {
+            let jname = j
+                .attr("name")
+                .map(str::to_string)
+                .unwrap_or_else(|| format!("{name}_joint{k}"));
+            let jclass = j.attr("class").unwrap_or(&class).to_string();
+            let jtype = if j.name == "freejoint" {
+                "free"
+            } else {
+                self.doc.get(j, &jclass, "type").unwrap_or("hinge")
+            };
+            let kind = match jtype {
+                "hinge" => JointKind::Revolute,
+                "slide" => JointKind::Prismatic,
+                "free" => {
+                    return Err(self.doc.err(j, "a free joint must be the only joint of a top-level body (the floating base)"));
+                }
+                other => {
+                    return Err(RobotError::UnsupportedJoint {
+                        joint: jname,
+                        kind: format!("MJCF {other} (in body `{name}`, {}; hinge and slide joints and a free base are supported)", self.doc.file.display()),
+                    })
+                }
+            };
+            let d = &*self.doc;
+            let anchor = d.vec3(j, &jclass, "pos", Vector3::zeros())?;
+            let axis = d
+                .vec3(j, &jclass, "axis", Vector3::z())?
+                .try_normalize(1e-12)
+                .ok_or_else(|| d.err(j, "zero axis"))?;
+            let range = d.nums(j, &jclass, "range", 2)?;
+            let limited = match d.get(j, &jclass, "limited").unwrap_or("auto") {
+                "true" => true,
+                "false" => false,
+                _ => d.autolimits && range.is_some(),
+            };
+            let conv = |v: f64| {
+                if kind == JointKind::Revolute {
+                    d.angle(v)
+                } else {
+                    v
+                }
+            };
+            let reference = conv(d.nums(j, &jclass, "ref", 1)?.map_or(0.0, |v| v[0]));
+            let (kind, lower, upper) = match (limited, &range) {
+                (true, Some(r)) => (kind, conv(r[0]) - reference, conv(r[1]) - reference),
+                (true, None) => return Err(d.err(j, "limited joint without range")),
+                (false, _) if kind == JointKind::Revolute => {
+                    (JointKind::Continuous, f64::NEG_INFINITY, f64::INFINITY)
+                }
+                (false, _) => (kind, f64::NEG_INFINITY, f64::INFINITY),
+            };
+            if lower > upper {
+                return Err(d.err(j, format!("range [{lower}, {upper}]")));
+            }
+            if d.nums(j, &jclass, "stiffness", 1)?
+                .is_some_and(|s| s[0] != 0.0)
+            {
+                self.stiff.push(jname.clone());
+            }
+            let effort = match (
+                d.get(j, &jclass, "actuatorfrclimited"),
+                d.nums(j, &jclass, "actuatorfrcrange", 2)?,
+            ) {
+                (Some("false"), _) | (_, None) => f64::INFINITY,
+                (_, Some(r)) => r[0].abs().max(r[1].abs()),
+            };
+            // The new node sits at the anchor, axes of the body.
+            let new = self.parent.len();
+            self.parent.push(node);
+            self.body_parent.push(parent_node);
+            self.place_rot.push(rot);
+            self.place_trans.push(trans + rot * anchor);
+            let child = if k + 1 < joints.len() {
+                self.add_link(
+                    format!("{name}/{jname}"),
+                    new,
+                    Matrix3::identity(),
+                    Vector3::zeros(),
+                    Self::massless(),
+                    Vec::new(),
+                    Vec::new(),
+                    Some(jname.clone()),
+                )
+            } else {
+                self.links.len() // the body's link, added below
+            };
+            self.joints.push(JointInfo {
+                name: jname.clone(),
+                kind,
+                axis,
+                lower,
+                upper,
+                effort,
+                velocity: f64::INFINITY,
+                parent_link: prev_link,
+                child_link: child,
+            });
+            self.refs.push(reference);
+            prev_link = child;
+            node = new;
+            rot = Matrix3::identity();
+            trans = -anchor;
+            last_joint = Some(jname);
+        }
+        self.body_link(e, &name, &class, node, rot, trans, parent_link, last_joint)?;
+        Ok(())
+    }
+
+    /// The link of body `e` (on `node` at (`rot`, `trans`)), its geoms, sites and child
+    /// bodies.
+    #[allow(clippy::too_many_arguments)]
+    fn body_link(
+        &mut self,
+        e: &Element,
+        name: &str,
+        class: &str,
+        node: usize,
+        rot: Matrix3<f64>,
+        trans: Vector3<f64>,
+        parent_link: usize,
+        joint: Option<String>,
+    ) -> Result<usize, RobotError> {
+        let mut geoms = Vec::new();
+        for g in e.children.iter().filter(|c| c.name == "geom") {
+            geoms.push(self.geom(g, class, name)?);
+        }
+        let explicit = self.inertial(e)?;
+        let inertial = match (self.doc.from_geom, explicit) {
+            (FromGeom::Never, i) => i.unwrap_or_else(Self::massless),
+            (FromGeom::Auto, Some(i)) => i,
+            _ => combine(&geoms),
+        };
+        let mut collisions = Vec::new();
+        let mut visuals = Vec::new();
+        let mut filters = Vec::new();
+        for g in geoms {
+            let Some(spec) = g.spec else { continue };
+            let el = CollisionElement {
+                rotation: g.rot,
+                translation: g.pos,
+                geometry: spec,
+            };
+            if g.contype | g.conaffinity != 0 {
+                collisions.push(el);
+                filters.push((g.contype, g.conaffinity));
+            } else {
+                visuals.push(el);
+            }
+        }
+        let pj = joint.clone().unwrap_or_else(|| format!("{name}_weld"));
+        let li = self.add_link(
+            name.to_string(),
+            node,
+            rot,
+            trans,
+            inertial,
+            collisions,
+            visuals,
+            Some(pj.clone()),
+        );
+        self.filters[li] = filters;
+        if joint.is_none() && parent_link != li {
+            self.fixed.push(FixedJointInfo {
+                name: pj,
+                parent_link,
+                child_link: li,
+            });
+        }
+        for c in &e.children {
+            match c.name.as_str() {
+                "site" => {
+                    let sclass = c.attr("class").unwrap_or(class).to_string();
+                    let mut sname = c
+                        .attr("name")
+                        .map(str::to_string)
+                        .unwrap_or_else(|| format!("{name}_site@line{}", c.line));
+                    if self.body_names.contains(&sname) {
+                        // MJCF names sites and bodies apart; links share one namespace.
+                        sname = format!("site:{sname}");
+                    }
+                    let (sr, st) = (
+                        self.doc.orientation(c, &sclass)?,
+                        self.doc.vec3(c, &sclass, "pos", Vector3::zeros())?,
+                    );
+                    let s = self.add_link(
+                        sname.clone(),
+                        node,
+                        rot * sr,
+                        trans + rot * st,
+                        Self::massless(),
+                        Vec::new(),
+                        Vec::new(),
+                        Some(format!("{sname}_site")),
+                    );
+                    self.fixed.push(FixedJointInfo {
+                        name: format!("{sname}_site"),
+                        parent_link: li,
+                        child_link: s,
+                    });
+                }
+                "body" => {
+                    let (br, bt) = (
+                        self.doc.orientation(c, class)?,
+                        self.doc.vec3(c, class, "pos", Vector3::zeros())?,
+                    );
+                    self.body(c, li, rot * br, trans + rot * bt, class)?;
+                }
+                "geom" | "joint" | "freejoint" | "inertial" => {}
+                n if VISUAL_IN_BODY.contains(&n) => {}
+                other => self
+                    .doc
+                    .ignore(&format!("<{other}> elements in bodies"), name.to_string()),
+            }
+        }
+        Ok(li)
+    }
+}
+
+/// The torque limit each actuator puts on its joint, summed per joint; `None` when the
+/// model has no actuator.
+fn actuator_limits(
+    doc: &mut Doc,
+    joint_by_name: &HashMap<String, usize>,
+    n: usize,
+) -> Result<Option<Vec<f64>>, RobotError> {
+    let acts: Vec<Element> = doc
+        .sections
+        .iter()
+        .filter(|s| s.name == "actuator")
+        .flat_map(|s| s.children.clone())
+        .collect();
+    if acts.is_empty() {
+        return Ok(None);
+    }
+    let mut lim = vec![0.0; n];
+    for a in &acts {
+        let aname = a
+            .attr("name")
+            .map_or_else(|| format!("(line {})", a.line), str::to_string);
+        if !is_actuator(&a.name) {
+            doc.ignore("actuators", format!("<{}> {aname}", a.name));
+            continue;
+        }
+        let class = a.attr("class").unwrap_or("main").to_string();
+        let Some(jn) = doc.get(a, &class, "joint").map(str::to_string) else {
+            doc.ignore(
+                "actuators without a joint transmission (no torque limit taken)",
+                aname,
+            );
+            continue;
+        };
+        let j = *joint_by_name
+            .get(&jn)
+            .ok_or_else(|| doc.err(a, format!("unknown joint `{jn}`")))?;
+        let gear = doc
+            .nums(a, &class, "gear", 0)?
+            .and_then(|g| g.first().copied())
+            .unwrap_or(1.0)
+            .abs();
+        let bound = |doc: &Doc, k: &str| -> Result<f64, RobotError> {
+            let r = doc.nums(a, &class, &format!("{k}range"), 2)?;
+            let on = match doc.get(a, &class, &format!("{k}limited")).unwrap_or("auto") {
+                "true" => true,
+                "false" => false,
+                _ => doc.autolimits && r.is_some(),
+            };
+            Ok(match (on, r) {
+                (true, Some(r)) => r[0].abs().max(r[1].abs()),
+                _ => f64::INFINITY,
+            })
+        };
+        let force = bound(doc, "force")?;
+        // Force = gain · ctrl for a motor and a `general` with a fixed gain and no bias.
+        let direct = a.name == "motor"
+            || (a.name == "general"
+                && doc.get(a, &class, "gaintype").is_none_or(|t| t == "fixed")
+                && doc.get(a, &class, "biastype").is_none_or(|t| t == "none"));
+        let ctrl = if direct {
+            let gain = if a.name == "motor" {
+                1.0
+            } else {
+                doc.nums(a, &class, "gainprm", 0)?
+                    .and_then(|g| g.first().copied())
+                    .unwrap_or(1.0)
+            };
+            gain.abs() * bound(doc, "ctrl")?
+        } else {
+            f64::INFINITY
+        };
+        lim[j] += gear * force.min(ctrl);
+    }
+    Ok(Some(lim))
+}
+
+/// Builds the model of a read MJCF document.
+pub(crate) fn build(mut doc: Doc, options: &LoadOptions, dir: &Path) -> Result<Model, RobotError> {
+    for s in &doc.sections.clone() {
+        if !VISUAL_SECTIONS.contains(&s.name.as_str()) {
+            let names: Vec<String> = s
+                .children
+                .iter()
+                .map(|c| {
+                    c.attr("name").map_or_else(
+                        || format!("<{}>", c.name),
+                        |n| format!("<{}> `{n}`", c.name),
+                    )
+                })
+                .collect();
+            let what = if names.is_empty() {
+                format!("<{}>", s.name)
+            } else {
+                names.join(", ")
+            };
+            doc.ignore(&format!("<{}> (not modelled)", s.name), what);
+        }
+    }
+    let world: Vec<Element> = doc
+        .sections
+        .iter()
+        .filter(|s| s.name == "worldbody")
+        .flat_map(|s| s.children.clone())
+        .collect();
+    let tops: Vec<&Element> = world.iter().filter(|c| c.name == "body").collect();
+    let is_free = |b: &Element| {
+        b.children.iter().any(|c| {
+            c.name == "freejoint"
+                || (c.name == "joint"
+                    && doc.get(c, b.attr("childclass").unwrap_or("main"), "type") == Some("free"))
+        })
+    };
+    let free: Vec<&Element> = tops.iter().copied().filter(|b| is_free(b)).collect();
+    if free.len() > 1 {
+        return Err(RobotError::Mjcf {
+            file: doc.file.clone(),
+            message: "several bodies with a free joint (one robot per model)".into(),
+        });
+    }
+    for g in world.iter().filter(|c| c.name == "geom") {
+        doc.ignore(
+            "worldbody geoms (environment, not part of the robot)",
+            g.attr("name").unwrap_or("(unnamed)").to_string(),
+        );
+    }
+    let floating = !free.is_empty() && options.root == RootKind::FreeFlyer;
+    let name = doc.model_name.clone();
+    let gravity = match doc
+        .sections
+        .iter()
+        .find(|s| s.name == "option")
+        .map(|o| doc.vec3(o, "main", "gravity", options.gravity))
+    {
+        Some(g) => g?,
+        None => options.gravity,
+    };
+    let mut b = Builder {
+        doc: &mut doc,
+        parent: vec![0],
+        body_parent: vec![0],
+        place_rot: vec![Matrix3::identity()],
+        place_trans: vec![Vector3::zeros()],
+        joints: Vec::new(),
+        fixed: Vec::new(),
+        links: Vec::new(),
+        refs: Vec::new(),
+        filters: Vec::new(),
+        stiff: Vec::new(),
+        body_names: Default::default(),
+    };
+    for w in world.iter().filter(|c| c.name == "body") {
+        if let Some(n) = w.attr("name") {
+            b.body_names.insert(n.to_string());
+        }
+        collect_body_names(w, &mut b.body_names);
+    }
+    if floating {
+        // The free body is the base: node 0 is its frame.
+        let base = free[0];
+        let class = base.attr("childclass").unwrap_or("main").to_string();
+        let others = base
+            .children
+            .iter()
+            .filter(|c| c.name == "joint" || c.name == "freejoint")
+            .count();
+        if others != 1 {
+            return Err(b
+                .doc
+                .err(base, "a free joint must be the only joint of its body"));
+        }
+        let bname = base.attr("name").unwrap_or("base").to_string();
+        b.body_link(
+            base,
+            &bname,
+            &class,
+            0,
+            Matrix3::identity(),
+            Vector3::zeros(),
+            0,
+            None,
+        )?;
+        b.links[0].parent_joint = None;
+        for t in tops.iter().filter(|t| !std::ptr::eq(**t, base)) {
+            b.doc.ignore(
+                "bodies not attached to the free base (environment)",
+                t.attr("name").unwrap_or("(unnamed)").to_string(),
+            );
+        }
+    } else {
+        b.add_link(
+            "world".into(),
+            0,
+            Matrix3::identity(),
+            Vector3::zeros(),
+            Builder::massless(),
+            Vec::new(),
+            Vec::new(),
+            None,
+        );
+        for t in &tops {
+            let (r, p) = (
+                b.doc.orientation(t, "main")?,
+                b.doc.vec3(t, "main", "pos", Vector3::zeros())?,
+            );
+            // A free joint of a fixed-base load is welded at the body's pose.
+            let mut t2 = (*t).clone();
+            t2.children.retain(|c| {
+                !(c.name == "freejoint"
+                    || (c.name == "joint"
+                        && b.doc.get(c, t.attr("childclass").unwrap_or("main"), "type")
+                            == Some("free")))
+            });
+            b.body(&t2, 0, r, p, "main")?;
+        }
+    }
+    let free_in_file = !free.is_empty();
+    finish(
+        b,
+        name,
+        free_in_file,
+        if floating {
+            RootKind::FreeFlyer
+        } else {
+            RootKind::Fixed
+        },
+        gravity,
+        options,
+        dir,
+    )
+}
+
+/// Torque limits, collision filters, keyframes, mass settings and warnings; the model.
+fn finish(
+    mut b: Builder<'_>,
+    name: String,
+    free_in_file: bool,
+    root: RootKind,
+    gravity: Vector3<f64>,
+    options: &LoadOptions,
+    dir: &Path,
+) -> Result<Model, RobotError> {
+    let mut joint_by_name: HashMap<String, usize> = HashMap::new();
+    for (i, j) in b.joints.iter().enumerate() {
+        if joint_by_name.insert(j.name.clone(), i).is_some() {
+            return Err(RobotError::DuplicateName {
+                what: "joint",
+                name: j.name.clone(),
+            });
+        }
+    }
+    let mut seen = std::collections::HashSet::new();
+    for l in &b.links {
+        if !seen.insert(l.name.as_str()) {
+            return Err(RobotError::DuplicateName {
+                what: "link (MJCF body or site)",
+                name: l.name.clone(),
+            });
+        }
+    }
+    if let Some(lim) = actuator_limits(b.doc, &joint_by_name, b.joints.len())? {
+        for (j, l) in b.joints.iter_mut().zip(lim) {
+            if l == 0.0 {
+                b.doc.ignore(
+                    "joints without actuator (zero torque limit)",
+                    j.name.clone(),
+                );
+            }
+            j.effort = j.effort.min(l);
+        }
+    }
+    for s in std::mem::take(&mut b.stiff) {
+        b.doc
+            .ignore("joint stiffness (springs are not modelled in statics)", s);
+    }
+    let mass: f64 = b.links.iter().map(|l| l.inertial.mass).sum();
+    if let Some(total) = b.doc.settotalmass {
+        if mass > 0.0 {
+            for l in &mut b.links {
+                l.inertial.mass *= total / mass;
+                l.inertial.inertia *= total / mass;
+            }
+        }
+    }
+    let bm = b.doc.boundmass;
+    if bm > 0.0 {
+        for l in b
+            .links
+            .iter_mut()
+            .filter(|l| l.inertial.mass > 0.0 || !l.collisions.is_empty())
+        {
+            l.inertial.mass = l.inertial.mass.max(bm);
+        }
+    }
+    let disabled = disabled_pairs(&mut b)?;
+    let postures = keyframes(&b, free_in_file, root)?;
+    let doc = &*b.doc;
+    let mut warnings: Vec<String> = doc
+        .ignored
+        .iter()
+        .map(|(what, names)| {
+            let v: Vec<&str> = names.iter().map(String::as_str).take(12).collect();
+            let more = names.len().saturating_sub(12);
+            let tail = if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            };
+            format!(
+                "MJCF {}: ignored {what}: {}{tail}",
+                doc.file.display(),
+                v.join(", ")
+            )
+        })
+        .collect();
+    warnings.sort();
+    let mut m = Model::assemble(TreeParts {
+        name,
+        root,
+        gravity,
+        parent: b.parent,
+        body_parent: b.body_parent,
+        place_rot: b.place_rot,
+        place_trans: b.place_trans,
+        joints: b.joints,
+        fixed_joints: b.fixed,
+        links: b.links,
+        mesh_roots: vec![dir.to_path_buf()],
+    });
+    m.warnings = warnings;
+    m.disabled_pairs = disabled;
+    m.postures = postures;
+    m.collision_meshes = options.collision_meshes;
+    m.apply_collision_source(options.collision_source);
+    Ok(m)
+}
+
+/// Link pairs that never collide: `<contact><exclude body1 body2>` and pairs whose geoms'
+/// contype/conaffinity bits never match.
+fn disabled_pairs(b: &mut Builder<'_>) -> Result<Vec<(usize, usize)>, RobotError> {
+    let by_name: HashMap<&str, usize> = b
+        .links
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (l.name.as_str(), i))
+        .collect();
+    let mut out = Vec::new();
+    let contact: Vec<Element> = b
+        .doc
+        .sections
+        .iter()
+        .filter(|s| s.name == "contact")
+        .flat_map(|s| s.children.clone())
+        .collect();
+    for c in &contact {
+        match c.name.as_str() {
+            "exclude" => {
+                let get = |k: &str| {
+                    let n = c.attr(k).unwrap_or("");
+                    by_name
+                        .get(n)
+                        .copied()
+                        .ok_or_else(|| b.doc.err(c, format!("{k} `{n}` is not a body")))
+                };
+                let (i, j) = (get("body1")?, get("body2")?);
+                out.push((i.min(j), i.max(j)));
+            }
+            other => b.doc.ignore(
+                "<contact> entries",
+                format!("<{other}> {}", c.attr("name").unwrap_or("")),
+            ),
+        }
+    }
+    let coll: Vec<usize> = (0..b.links.len())
+        .filter(|&i| !b.filters[i].is_empty())
+        .collect();
+    for (k, &i) in coll.iter().enumerate() {
+        for &j in &coll[k + 1..] {
+            let any = b.filters[i].iter().any(|&(t1, a1)| {
+                b.filters[j]
+                    .iter()
+                    .any(|&(t2, a2)| t1 & a2 != 0 || t2 & a1 != 0)
+            });
+            if !any {
+                out.push((i, j));
+            }
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
+    Ok(out)
+}
+
+/// `<keyframe><key qpos>` as named reference postures (joint values from `ref`).
+fn keyframes(
+    b: &Builder<'_>,
+    free_in_file: bool,
+    root: RootKind,
+) -> Result<Vec<(String, Vec<f64>)>, RobotError> {
+    let mut out = Vec::new();
+    let keys: Vec<&Element> = b
+        .doc
+        .sections
+        .iter()
+        .filter(|s| s.name == "keyframe")
+        .flat_map(|s| s.children.iter())
+        .filter(|k| k.name == "key")
+        .collect();
+    let off = if free_in_file { 7 } else { 0 };
+    for (i, k) in keys.iter().enumerate() {
+        let Some(q) = b.doc.nums(k, "main", "qpos", 0)? else {
+            continue;
+        };
+        if q.len() != off + b.joints.len() {
+            return Err(b.doc.err(
+                k,
+                format!(
+                    "qpos has {} numbers, the model {}",
+                    q.len(),
+                    off + b.joints.len()
+                ),
+            ));
+        }
+        let mut x = Vec::new();
+        if root == RootKind::FreeFlyer {
+            x.extend_from_slice(&q[..3]);
+            let r = crate::spatial::quat_wxyz_to_matrix([q[3], q[4], q[5], q[6]]);
+            x.extend_from_slice(r.as_slice());
+        }
+        x.extend(q[off..].iter().zip(&b.refs).map(|(v, r)| v - r));
+        out.push((
+            k.attr("name")
+                .map_or_else(|| format!("key{i}"), str::to_string),
+            x,
+        ));
+    }
+    Ok(out)
+}

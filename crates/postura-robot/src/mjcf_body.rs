@@ -787,30 +787,49 @@ pub(crate) fn build(mut doc: Doc, options: &LoadOptions, dir: &Path) -> Result<M
             );
         }
     } else {
-        b.add_link(
-            "world".into(),
-            0,
-            Matrix3::identity(),
-            Vector3::zeros(),
-            Builder::massless(),
-            Vec::new(),
-            Vec::new(),
-            None,
-        );
+        // A free joint of a fixed-base load is welded at the body's pose.
+        let mut welded = Vec::new();
         for t in &tops {
-            let (r, p) = (
-                b.doc.orientation(t, "main")?,
-                b.doc.vec3(t, "main", "pos", Vector3::zeros())?,
-            );
-            // A free joint of a fixed-base load is welded at the body's pose.
             let mut t2 = (*t).clone();
+            let class = t.attr("childclass").unwrap_or("main");
             t2.children.retain(|c| {
                 !(c.name == "freejoint"
-                    || (c.name == "joint"
-                        && b.doc.get(c, t.attr("childclass").unwrap_or("main"), "type")
-                            == Some("free")))
+                    || (c.name == "joint" && b.doc.get(c, class, "type") == Some("free")))
             });
-            b.body(&t2, 0, r, p, "main")?;
+            welded.push(t2);
+        }
+        let jointless = |t: &Element| !t.children.iter().any(|c| c.name == "joint");
+        match welded.as_slice() {
+            // One body welded to the world: it is the root link.
+            [t] if jointless(t) => {
+                let (r, p) = (
+                    b.doc.orientation(t, "main")?,
+                    b.doc.vec3(t, "main", "pos", Vector3::zeros())?,
+                );
+                let class = t.attr("childclass").unwrap_or("main").to_string();
+                let bname = t.attr("name").unwrap_or("base").to_string();
+                b.body_link(t, &bname, &class, 0, r, p, 0, None)?;
+                b.links[0].parent_joint = None;
+            }
+            _ => {
+                b.add_link(
+                    "world".into(),
+                    0,
+                    Matrix3::identity(),
+                    Vector3::zeros(),
+                    Builder::massless(),
+                    Vec::new(),
+                    Vec::new(),
+                    None,
+                );
+                for t in &welded {
+                    let (r, p) = (
+                        b.doc.orientation(t, "main")?,
+                        b.doc.vec3(t, "main", "pos", Vector3::zeros())?,
+                    );
+                    b.body(t, 0, r, p, "main")?;
+                }
+            }
         }
     }
     let free_in_file = !free.is_empty();

@@ -21,9 +21,21 @@ pub enum RobotCommand {
         #[arg(long)]
         srdf: Option<PathBuf>,
     },
+    /// Writes a robot as MJCF (MuJoCo XML): `builtin:humanoid` (with its SRDF's postures
+    /// as keyframes and disabled pairs as contact exclusions) or any URDF or MJCF file.
+    Mjcf {
+        /// `builtin:humanoid`, a URDF path or an MJCF (.xml) path.
+        robot: String,
+        /// Output file (stdout when absent).
+        #[arg(long, short)]
+        output: Option<PathBuf>,
+        /// Fixed base instead of a free-flyer.
+        #[arg(long)]
+        fixed_base: bool,
+    },
     /// Prints information on a robot: joints with limits, links, mass, degrees of freedom.
     Info {
-        /// URDF path or `builtin:humanoid`.
+        /// URDF path, MJCF (.xml) path or `builtin:humanoid`.
         urdf: String,
         /// SRDF file (disabled collision pairs, named postures).
         #[arg(long)]
@@ -35,7 +47,7 @@ pub enum RobotCommand {
     /// Forward kinematics and static joint torques (g(q) − Jᵀ w_ext) for a posture,
     /// printed as {"link_placements_world": …, "joint_torques": …}.
     Statics {
-        /// URDF path or `builtin:humanoid`.
+        /// URDF path, MJCF (.xml) path or `builtin:humanoid`.
         urdf: String,
         /// Posture JSON: {"base": {"translation", "rotation_wxyz"}, "joints": {name: value}}.
         #[arg(long)]
@@ -99,6 +111,21 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
             if let Some(p) = srdf {
                 super::write_atomic(&p, &humanoid::srdf())
                     .with_context(|| format!("writing {}", p.display()))?;
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        RobotCommand::Mjcf {
+            robot,
+            output,
+            fixed_base,
+        } => {
+            let text = load(&robot, None, fixed_base)?
+                .to_mjcf()
+                .with_context(|| format!("writing `{robot}` as MJCF"))?;
+            match output {
+                Some(p) => super::write_atomic(&p, &text)
+                    .with_context(|| format!("writing {}", p.display()))?,
+                None => print!("{text}"),
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -21,6 +21,26 @@ if [ -z "${POSTURA_PYTHON:-}" ]; then
   fi
 fi
 
+# Optional: a Python virtual environment with MuJoCo and the packages that ship MJCF
+# humanoids (gymnasium; dm_control's files only, without its dependencies) for the MJCF
+# comparison test (crates/postura-robot/tests/mujoco.rs), skipped with a notice by the
+# test when Python or the package index is unavailable.
+if [ -z "${POSTURA_MUJOCO_PYTHON:-}" ]; then
+  mj_venv="${POSTURA_MUJOCO_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/postura/mujoco-venv}"
+  mj_ok() { "$mj_venv/bin/python" -c "import mujoco, gymnasium, importlib.util as u; assert u.find_spec('dm_control')" 2>/dev/null; }
+  if [ ! -x "$mj_venv/bin/python" ] || ! mj_ok; then
+    if command -v python3 >/dev/null 2>&1; then
+      (python3 -m venv "$mj_venv" \
+        && timeout 600 "$mj_venv/bin/pip" install --quiet --disable-pip-version-check mujoco gymnasium \
+        && timeout 600 "$mj_venv/bin/pip" install --quiet --disable-pip-version-check --no-deps dm_control) \
+        || echo "notice: could not set up MuJoCo; the MJCF comparison test will be skipped"
+    fi
+  fi
+  if [ -x "$mj_venv/bin/python" ] && mj_ok; then
+    export POSTURA_MUJOCO_PYTHON="$mj_venv/bin/python"
+  fi
+fi
+
 cargo fmt --all -- --check
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 cargo test --workspace

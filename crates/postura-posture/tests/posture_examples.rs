@@ -282,6 +282,7 @@ fn shared_robot_examples_verify() {
         "talos_four_contacts.toml",
         "talos_table.toml",
         "g1_standing.toml",
+        "anymal_standing.toml",
     ] {
         let sol = solve_example(name, &root);
         let report = assert_verified(name, &sol);
@@ -302,14 +303,24 @@ fn every_example_is_covered() {
         .collect();
     names.sort();
     let covered = [
+        "anymal_standing.toml",
         "g1_standing.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
         "infeasible_two_walls.toml",
+        "mjcf_humanoid_reach.toml",
         "talos_four_contacts.toml",
         "talos_table.toml",
     ];
     assert_eq!(names, covered, "a new example needs a test");
+}
+
+#[test]
+fn mjcf_humanoid_example_verifies() {
+    // The robot file sits beside the example (examples/robots/mjcf_humanoid.xml).
+    let sol = solve_example("mjcf_humanoid_reach.toml", &builtin_root());
+    assert_verified("mjcf_humanoid_reach.toml", &sol);
+    assert_eq!(sol.contacts.len(), 2);
 }
 
 #[test]

@@ -84,31 +84,31 @@ fn inertia_diag(a: f64, b: f64, c: f64) -> Matrix3<f64> {
 }
 
 impl Builder<'_> {
-    /// A new link; returns its index.
-    #[allow(clippy::too_many_arguments)]
-    fn add_link(
-        &mut self,
-        name: String,
-        node: usize,
-        rot: Matrix3<f64>,
-        trans: Vector3<f64>,
-        inertial: LinkInertial,
-        collisions: Vec<CollisionElement>,
-        visuals: Vec<CollisionElement>,
-        parent_joint: Option<String>,
-    ) -> usize {
-        self.links.push(LinkInfo {
-            name,
-            node,
-            rotation: rot,
-            translation: trans,
-            inertial,
-            collisions,
-            visuals,
-            parent_joint,
-        });
+    /// Adds a link; returns its index.
+    fn add_link(&mut self, l: LinkInfo) -> usize {
+        self.links.push(l);
         self.filters.push(Vec::new());
         self.links.len() - 1
+    }
+
+    /// A massless link without geometry (a frame).
+    fn frame(
+        name: String,
+        node: usize,
+        rotation: Matrix3<f64>,
+        translation: Vector3<f64>,
+        parent_joint: Option<String>,
+    ) -> LinkInfo {
+        LinkInfo {
+            name,
+            node,
+            rotation,
+            translation,
+            inertial: Self::massless(),
+            collisions: Vec::new(),
+            visuals: Vec::new(),
+            parent_joint,
+        }
     }
 
     fn massless() -> LinkInertial {
@@ -276,6 +276,13 @@ impl Builder<'_> {
     }
 }
 
+/// The name of a body (unnamed ones after their line).
+fn body_name(e: &Element) -> String {
+    e.attr("name")
+        .map(str::to_string)
+        .unwrap_or_else(|| format!("body@line{}", e.line))
+}
+
 /// Volume, centre of mass and inertia per unit mass (about the centre of mass) of a
 /// closed triangle mesh, by signed tetrahedra from the origin.
 fn mesh_mass_properties(m: &crate::mesh::TriangleMesh) -> (f64, Vector3<f64>, Matrix3<f64>) {
@@ -365,10 +372,7 @@ impl Builder<'_> {
         mut trans: Vector3<f64>,
         childclass: &str,
     ) -> Result<(), RobotError> {
-        let name = e
-            .attr("name")
-            .map(str::to_string)
-            .unwrap_or_else(|| format!("body@line{}", e.line));
+        let name = body_name(e);
         let class = e.attr("childclass").unwrap_or(childclass).to_string();
         let parent_node = self.links[parent_link].node;
         let mut node = parent_node;
@@ -453,16 +457,13 @@ impl Builder<'_> {
             self.place_rot.push(rot);
             self.place_trans.push(trans + rot * anchor);
             let child = if k + 1 < joints.len() {
-                self.add_link(
+                self.add_link(Self::frame(
                     format!("{name}/{jname}"),
                     new,
                     Matrix3::identity(),
                     Vector3::zeros(),
-                    Self::massless(),
-                    Vec::new(),
-                    Vec::new(),
                     Some(jname.clone()),
-                )
+                ))
             } else {
                 self.links.len() // the body's link, added below
             };
@@ -484,24 +485,22 @@ impl Builder<'_> {
             trans = -anchor;
             last_joint = Some(jname);
         }
-        self.body_link(e, &name, &class, node, rot, trans, parent_link, last_joint)?;
+        self.body_link(e, &class, (node, rot, trans), parent_link, last_joint)?;
         Ok(())
     }
 
-    /// The link of body `e` (on `node` at (`rot`, `trans`)), its geoms, sites and child
-    /// bodies.
-    #[allow(clippy::too_many_arguments)]
+    /// The link of body `e` (on node `place.0` at (`place.1`, `place.2`) in its frame),
+    /// its geoms, sites and child bodies.
     fn body_link(
         &mut self,
         e: &Element,
-        name: &str,
         class: &str,
-        node: usize,
-        rot: Matrix3<f64>,
-        trans: Vector3<f64>,
+        place: (usize, Matrix3<f64>, Vector3<f64>),
         parent_link: usize,
         joint: Option<String>,
     ) -> Result<usize, RobotError> {
+        let (node, rot, trans) = place;
+        let name = &body_name(e);
         let mut geoms = Vec::new();
         for g in e.children.iter().filter(|c| c.name == "geom") {
             geoms.push(self.geom(g, class, name)?);
@@ -530,16 +529,16 @@ impl Builder<'_> {
             }
         }
         let pj = joint.clone().unwrap_or_else(|| format!("{name}_weld"));
-        let li = self.add_link(
-            name.to_string(),
+        let li = self.add_link(LinkInfo {
+            name: name.to_string(),
             node,
-            rot,
-            trans,
+            rotation: rot,
+            translation: trans,
             inertial,
             collisions,
             visuals,
-            Some(pj.clone()),
-        );
+            parent_joint: Some(pj.clone()),
+        });
         self.filters[li] = filters;
         if joint.is_none() && parent_link != li {
             self.fixed.push(FixedJointInfo {
@@ -564,16 +563,13 @@ impl Builder<'_> {
                         self.doc.orientation(c, &sclass)?,
                         self.doc.vec3(c, &sclass, "pos", Vector3::zeros())?,
                     );
-                    let s = self.add_link(
+                    let s = self.add_link(Self::frame(
                         sname.clone(),
                         node,
                         rot * sr,
                         trans + rot * st,
-                        Self::massless(),
-                        Vec::new(),
-                        Vec::new(),
                         Some(format!("{sname}_site")),
-                    );
+                    ));
                     self.fixed.push(FixedJointInfo {
                         name: format!("{sname}_site"),
                         parent_link: li,
@@ -768,14 +764,10 @@ pub(crate) fn build(mut doc: Doc, options: &LoadOptions, dir: &Path) -> Result<M
                 .doc
                 .err(base, "a free joint must be the only joint of its body"));
         }
-        let bname = base.attr("name").unwrap_or("base").to_string();
         b.body_link(
             base,
-            &bname,
             &class,
-            0,
-            Matrix3::identity(),
-            Vector3::zeros(),
+            (0, Matrix3::identity(), Vector3::zeros()),
             0,
             None,
         )?;
@@ -807,21 +799,17 @@ pub(crate) fn build(mut doc: Doc, options: &LoadOptions, dir: &Path) -> Result<M
                     b.doc.vec3(t, "main", "pos", Vector3::zeros())?,
                 );
                 let class = t.attr("childclass").unwrap_or("main").to_string();
-                let bname = t.attr("name").unwrap_or("base").to_string();
-                b.body_link(t, &bname, &class, 0, r, p, 0, None)?;
+                b.body_link(t, &class, (0, r, p), 0, None)?;
                 b.links[0].parent_joint = None;
             }
             _ => {
-                b.add_link(
+                b.add_link(Builder::frame(
                     "world".into(),
                     0,
                     Matrix3::identity(),
                     Vector3::zeros(),
-                    Builder::massless(),
-                    Vec::new(),
-                    Vec::new(),
                     None,
-                );
+                ));
                 for t in &welded {
                     let (r, p) = (
                         b.doc.orientation(t, "main")?,

@@ -6,8 +6,8 @@ use super::{quat, Ctx, ScenarioError};
 use crate::problem::RobotSpec;
 use nalgebra::Vector3;
 use postura_robot::{
-    load_robot_with, CollisionMeshes, CollisionModel, CollisionOptions, LoadOptions, Model,
-    RootKind,
+    load_robot_with, CollisionMeshes, CollisionModel, CollisionOptions, CollisionSource,
+    LoadOptions, Model, RootKind,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -136,9 +136,25 @@ fn load_model(
         );
     }
     let meshes = collision_meshes(ctx, f, r)?;
+    let collision_source = match r
+        .collision_geometry
+        .as_ref()
+        .map(|g| (g, g.get_ref().as_str()))
+    {
+        None | Some((_, "collision")) => CollisionSource::Collision,
+        Some((_, "visual")) => CollisionSource::Visual,
+        Some((g, other)) => {
+            return ctx.err(
+                g.span().start,
+                format!("{f}.collision_geometry"),
+                format!("unknown value '{other}' (collision or visual)"),
+            )
+        }
+    };
     let load_opts = LoadOptions {
         root,
         collision_meshes: meshes,
+        collision_source,
         ..LoadOptions::default()
     };
     let model = load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {

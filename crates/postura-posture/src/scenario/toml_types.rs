@@ -77,6 +77,7 @@ pub(super) struct RobotToml {
     pub(super) self_collision: Option<f64>,
     pub(super) self_collision_activation: Option<f64>,
     pub(super) collision_meshes: Option<Spanned<String>>,
+    pub(super) collision_geometry: Option<Spanned<String>>,
 }
 
 fn yes() -> bool {

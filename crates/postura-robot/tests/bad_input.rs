@@ -83,12 +83,16 @@ fn unusable_collision_meshes_are_errors_naming_link_and_path() {
     std::fs::write(dir.join("empty.stl"), b"").unwrap();
     std::fs::write(dir.join("corrupt.stl"), b"solid x\nvertex 1 2\n").unwrap();
     std::fs::write(dir.join("m.dae"), b"<COLLADA/>").unwrap();
+    std::fs::write(dir.join("bad.dae"), b"<COLLADA><asset>").unwrap();
+    std::fs::write(dir.join("m.ply"), b"ply").unwrap();
     std::fs::create_dir_all(dir.join("folder.stl")).unwrap();
     let cases = [
         ("missing.stl", "not found"),
         ("empty.stl", "empty.stl"),
         ("corrupt.stl", "bad ASCII STL vertex"),
-        ("m.dae", "COLLADA"),
+        ("m.dae", "no triangles"),
+        ("bad.dae", "COLLADA XML"),
+        ("m.ply", "unsupported mesh format"),
         ("folder.stl", "is a directory"),
         ("http://example.invalid/m.stl", "not fetched"),
         ("package://nopkg/m.stl", "not found"),

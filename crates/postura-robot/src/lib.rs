@@ -1,6 +1,7 @@
-//! Robot models for posture generation (Brossette et al. 2018, Sec. V): URDF/SRDF
-//! loading, forward kinematics and Jacobians, centre of mass, inverse statics (Alg. 1)
-//! with its exact Jacobian (Alg. 2), and collision distances with gradients.
+//! Robot models for posture generation (Brossette et al. 2018, Sec. V): URDF/SRDF and
+//! MJCF loading (STL, COLLADA and OBJ meshes), forward kinematics and Jacobians, centre
+//! of mass, inverse statics (Alg. 1) with its exact Jacobian (Alg. 2), and collision
+//! distances with gradients.
 //!
 //! The design follows Pinocchio: an immutable [`Model`] (shareable, `Send + Sync`) and a
 //! reusable [`Data`] holding every scratch buffer, so repeated evaluation allocates
@@ -65,7 +66,8 @@ pub use stl::read_stl_vertices;
 /// The names of the built-in robots (`builtin:NAME`).
 pub const BUILTIN_ROBOTS: &[&str] = &["humanoid"];
 
-/// Loads a robot by name: `builtin:humanoid` or a URDF path (with the SRDF, if given).
+/// Loads a robot by name: `builtin:humanoid`, an MJCF (`.xml`) or a URDF path (with the
+/// SRDF, if given).
 pub fn load_robot(
     spec: &str,
     srdf: Option<&std::path::Path>,
@@ -79,7 +81,7 @@ pub fn load_robot(
 }
 
 /// Loads a robot by name with explicit options: `builtin:NAME` (one of
-/// [`BUILTIN_ROBOTS`]) or a URDF path. An SRDF file given here replaces the options'
+/// [`BUILTIN_ROBOTS`]), an MJCF path (`.xml`) or a URDF path. An SRDF file given here replaces the options'
 /// SRDF text and, for a built-in robot, its own SRDF.
 pub fn load_robot_with(
     spec: &str,

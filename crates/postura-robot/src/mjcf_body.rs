@@ -142,9 +142,6 @@ impl Builder<'_> {
             pos = 0.5 * (a + b);
             rot = z_to_vec(&(b - a)).ok_or_else(|| d.err(e, "fromto with equal ends"))?;
             half = 0.5 * (b - a).norm();
-            if kind == "box" || kind == "ellipsoid" {
-                half = 0.5 * (b - a).norm();
-            }
         }
         let bad = |what: &str| d.err(e, format!("geom {name}: {what}"));
         let r = sz(0);
@@ -243,7 +240,7 @@ impl Builder<'_> {
         }
         let d = &*self.doc;
         let bad = |what: &str| d.err(e, format!("geom {name}: {what}"));
-        if spec.is_some() && !(size.iter().all(|s| *s >= 0.0)) {
+        if spec.is_some() && size.iter().any(|s| *s < 0.0) {
             return Err(bad("negative size"));
         }
         let mass = match d.nums(e, class, "mass", 1)? {
@@ -351,7 +348,7 @@ impl Builder<'_> {
             (None, None) => Matrix3::zeros(),
             _ => return Err(d.err(i, "both diaginertia and fullinertia")),
         };
-        if !(mass >= 0.0) {
+        if mass.is_nan() || mass < 0.0 {
             return Err(d.err(i, format!("mass {mass}")));
         }
         let r = d.orientation(i, "main")?;

@@ -310,8 +310,9 @@ pub(crate) struct TreeParts {
 }
 
 impl Model {
-    /// Loads a robot description: MJCF for a `.xml` file (see [`crate::mjcf`]'s
-    /// conventions), else URDF; an SRDF in the options applies to both.
+    /// Loads a robot description: MJCF for a `.xml` (or `.mjcf`) file (conventions in
+    /// `docs/formats.md`, "Robot descriptions"), else URDF; an SRDF in the options
+    /// applies to both.
     pub fn from_file(path: impl AsRef<Path>, options: &LoadOptions) -> Result<Model, RobotError> {
         let p = path.as_ref();
         let is_xml = p

@@ -11,7 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../fuzz"
 
-TARGETS="urdf srdf stl nl posture_json wrench_json scenario"
+TARGETS="urdf srdf stl nl posture_json wrench_json scenario mjcf collada"
 TRIPLE="$(rustc -vV | sed -n 's/^host: //p')"
 export CARGO_TARGET_DIR="${POSTURA_FUZZ_TARGET_DIR:-$PWD/target}"
 export RUSTFLAGS="-Cpasses=sancov-module -Cllvm-args=-sanitizer-coverage-level=4 \
@@ -34,10 +34,12 @@ seed() {
   cp seeds/wrench_json/* corpus/wrench_json/ 2>/dev/null || true
   cp ../crates/postura-nl/tests/fixtures/*.nl corpus/nl/
   cp ../examples/*.toml ../crates/postura-posture/src/default_scenario.toml corpus/scenario/
+  cp ../examples/robots/*.xml corpus/mjcf/
   if [ -d "$shared/robots" ]; then
     find "$shared/robots" -name '*.urdf' -size -40k -exec cp {} corpus/urdf/ \;
     find "$shared/robots" -name '*.srdf' -size -200k -exec cp {} corpus/srdf/ \;
     find "$shared/robots" -iname '*.stl' -size -40k | head -n 20 | xargs -r -I{} cp {} corpus/stl/
+    find "$shared/robots" -iname '*.dae' -size -60k | head -n 20 | xargs -r -I{} cp {} corpus/collada/
   fi
 }
 

@@ -55,7 +55,7 @@ pub fn read_mesh_file(path: &Path) -> Result<TriangleMesh, String> {
         "dae" => {
             let bytes = read()?;
             let text = std::str::from_utf8(&bytes).map_err(|_| "COLLADA file is not UTF-8")?;
-            read_collada(text)?
+            check(read_collada(text)?)?
         }
         "obj" => read_obj(path)?,
         _ => {
@@ -96,10 +96,8 @@ fn read_obj(path: &Path) -> Result<TriangleMesh, String> {
     for m in models {
         let base = out.vertices.len() as u32;
         let p = &m.mesh.positions;
-        out.vertices.extend(
-            p.chunks_exact(3)
-                .map(|c| Vector3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
-        );
+        out.vertices
+            .extend(p.chunks_exact(3).map(|c| Vector3::new(c[0], c[1], c[2])));
         for t in m.mesh.indices.chunks_exact(3) {
             out.triangles.push([base + t[0], base + t[1], base + t[2]]);
         }
@@ -188,8 +186,8 @@ fn up_axis_rotation(root: Node<'_, '_>) -> Result<Matrix3<f64>, String> {
     })
 }
 
-/// Reads the triangles of a COLLADA document, placed by its visual scene.
-pub(crate) fn read_collada(text: &str) -> Result<TriangleMesh, String> {
+/// Reads the triangles of a COLLADA document, placed by its visual scene (metres, Z up).
+pub fn read_collada(text: &str) -> Result<TriangleMesh, String> {
     let doc = roxmltree::Document::parse(text).map_err(|e| format!("COLLADA XML: {e}"))?;
     let root = doc.root_element();
     if root.tag_name().name() != "COLLADA" {

@@ -432,11 +432,7 @@ pub(crate) fn load_str(
     doc.defaults.insert("main".into(), HashMap::new());
     for s in root.children.iter().filter(|s| s.name == "default") {
         let main = doc.defaults["main"].clone();
-        if s.attr("class").is_some_and(|c| c != "main") {
-            add_defaults(&mut doc, s, &main)?;
-        } else {
-            add_defaults(&mut doc, s, &main)?;
-        }
+        add_defaults(&mut doc, s, &main)?;
     }
     for s in root.children.iter().filter(|s| s.name == "asset") {
         assets(&mut doc, s, &meshdir)?;

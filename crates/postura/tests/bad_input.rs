@@ -96,7 +96,7 @@ const CASES: &[Case] = &[
     case(
         "solve {c}/scenario_mesh_dae.toml --robots {c} --out {out}",
         2,
-        "COLLADA",
+        "no triangles",
     ),
     case(
         "solve {c}/scenario_stl_corrupt.toml --out {out}",

@@ -1,6 +1,7 @@
-//! Robot models for posture generation (Brossette et al. 2018, Sec. V): URDF/SRDF
-//! loading, forward kinematics and Jacobians, centre of mass, inverse statics (Alg. 1)
-//! with its exact Jacobian (Alg. 2), and collision distances with gradients.
+//! Robot models for posture generation (Brossette et al. 2018, Sec. V): URDF/SRDF and
+//! MJCF loading (STL, COLLADA and OBJ meshes), forward kinematics and Jacobians, centre
+//! of mass, inverse statics (Alg. 1) with its exact Jacobian (Alg. 2), and collision
+//! distances with gradients.
 //!
 //! The design follows Pinocchio: an immutable [`Model`] (shareable, `Send + Sync`) and a
 //! reusable [`Data`] holding every scratch buffer, so repeated evaluation allocates
@@ -34,6 +35,10 @@ pub mod collision;
 pub mod error;
 pub mod humanoid;
 pub mod kinematics;
+pub mod mesh;
+mod mjcf;
+mod mjcf_body;
+mod mjcf_export;
 pub mod model;
 pub mod posture;
 pub mod spatial;
@@ -49,9 +54,10 @@ pub use collision::{
 };
 pub use error::RobotError;
 pub use kinematics::Data;
+pub use mesh::{read_collada, read_mesh_file, TriangleMesh, MESH_EXTENSIONS};
 pub use model::{
-    CollisionElement, CollisionMeshes, FixedJointInfo, GeometrySpec, JointInfo, JointKind,
-    LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
+    CollisionElement, CollisionMeshes, CollisionSource, FixedJointInfo, GeometrySpec, JointInfo,
+    JointKind, LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};
@@ -60,7 +66,8 @@ pub use stl::read_stl_vertices;
 /// The names of the built-in robots (`builtin:NAME`).
 pub const BUILTIN_ROBOTS: &[&str] = &["humanoid"];
 
-/// Loads a robot by name: `builtin:humanoid` or a URDF path (with the SRDF, if given).
+/// Loads a robot by name: `builtin:humanoid`, an MJCF (`.xml`) or a URDF path (with the
+/// SRDF, if given).
 pub fn load_robot(
     spec: &str,
     srdf: Option<&std::path::Path>,
@@ -74,7 +81,7 @@ pub fn load_robot(
 }
 
 /// Loads a robot by name with explicit options: `builtin:NAME` (one of
-/// [`BUILTIN_ROBOTS`]) or a URDF path. An SRDF file given here replaces the options'
+/// [`BUILTIN_ROBOTS`]), an MJCF path (`.xml`) or a URDF path. An SRDF file given here replaces the options'
 /// SRDF text and, for a built-in robot, its own SRDF.
 pub fn load_robot_with(
     spec: &str,
@@ -102,7 +109,7 @@ pub fn load_robot_with(
             }),
         };
     }
-    Model::from_urdf_file(spec, &opts)
+    Model::from_file(spec, &opts)
 }
 
 /// The shared-data directory (robots, reference data, benchmark instances): the env var

@@ -244,9 +244,65 @@ impl PostureProblem {
     }
 }
 
+/// The environment objects of the result JSON (docs/formats.md, "environment"): each
+/// plane with its point, normal, in-plane axis and bounds, each solid with its world
+/// placement and its shape in its own frame, so that a result can be drawn on its own.
+fn environment_json(objects: &[EnvObject]) -> serde_json::Value {
+    use postura_robot::ConvexShape;
+    use serde_json::{json, Value};
+    let v3 = |v: &Vector3<f64>| json!([v.x, v.y, v.z]);
+    let list = objects.iter().map(|o| {
+        let mut j = match &o.shape {
+            EnvShape::Plane(p) => {
+                let mut j = json!({"type": "plane", "point": v3(&p.origin),
+                    "normal": v3(&p.normal), "x_axis": v3(&p.u)});
+                if let Some(h) = p.half_extents {
+                    j["half_extents"] = json!(h);
+                }
+                j
+            }
+            EnvShape::Solid(w) => {
+                let mut j = json!({"translation": v3(&w.translation),
+                    "rotation_wxyz": quat_wxyz(&w.rotation)});
+                match &w.shape {
+                    ConvexShape::Sphere { center, radius } => {
+                        j["type"] = json!("sphere");
+                        j["center"] = v3(center);
+                        j["radius"] = json!(radius);
+                    }
+                    ConvexShape::Capsule { a, b, radius } => {
+                        j["type"] = json!("capsule");
+                        j["a"] = v3(a);
+                        j["b"] = v3(b);
+                        j["radius"] = json!(radius);
+                    }
+                    ConvexShape::Box { half_extents } => {
+                        j["type"] = json!("box");
+                        j["half_extents"] = v3(half_extents);
+                    }
+                    ConvexShape::Hull(h) => {
+                        j["type"] = json!("mesh");
+                        let pts: Vec<Value> =
+                            h.points().iter().map(|p| json!([p.x, p.y, p.z])).collect();
+                        j["vertices"] = Value::Array(pts);
+                    }
+                }
+                j
+            }
+        };
+        j["name"] = json!(o.name);
+        if let Some(m) = o.collision_margin {
+            j["collision"] = json!(m);
+        }
+        j
+    });
+    Value::Array(list.collect())
+}
+
 impl PostureSolution {
     /// The result JSON (docs/formats.md, "Posture result"), with extensions:
-    /// `fixed_base`, `message`, `cost`, per-contact `name` and `point_forces`.
+    /// `fixed_base`, `message`, `cost`, per-contact `name` and `point_forces`, and the
+    /// `environment` objects.
     pub fn to_json(&self) -> serde_json::Value {
         use serde_json::{json, Map, Value};
         let robots: Vec<Value> = self
@@ -307,6 +363,7 @@ impl PostureSolution {
             "complementarity": finite(self.kkt.complementarity),
             "max_multiplier": finite(self.kkt.max_multiplier),
             "cost": finite(self.cost),
+            "environment": environment_json(&self.spec.environment),
         })
     }
 

@@ -1,9 +1,13 @@
 //! Command-line interface: subcommands and their dispatch.
 
+pub mod batch;
+mod batch_line;
 pub mod bench_cubes;
 pub mod bench_postures;
 pub mod bench_qp;
 pub mod nl;
+pub mod progress;
+pub mod render;
 pub mod robot;
 pub mod solve;
 
@@ -32,6 +36,8 @@ pub enum Command {
     Nl(nl::NlArgs),
     /// Posture generation: solve a scenario (the built-in default when none is given).
     Solve(solve::SolveArgs),
+    /// Draw a result: front, side and top views with forces, cones, CoM and support polygon.
+    Render(render::RenderArgs),
 }
 
 /// `postura bench ...`
@@ -54,6 +60,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Robot(cmd) => robot::run(cmd),
         Command::Nl(args) => nl::run(&args),
         Command::Solve(args) => solve::run(&args),
+        Command::Render(args) => render::run(&args),
     }
 }
 

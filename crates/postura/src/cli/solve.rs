@@ -7,6 +7,9 @@
 //! Exit codes: 0 converged and verified, 1 the solver failed or the solution does not
 //! verify (status, message and failed checks printed, the result file still written),
 //! 2 bad input (scenario errors name the file, line and field).
+//!
+//! With `--batch PROBLEMS.jsonl --out RESULTS.jsonl`, solves many problems in parallel
+//! ([`super::batch`]).
 use postura_posture::{
     load_scenario, parse_scenario, verify, PostureSpec, ScenarioOptions, VerifyTolerances,
     DEFAULT_SCENARIO,
@@ -45,6 +48,14 @@ pub struct SolveArgs {
     /// Print the per-iteration log.
     #[arg(long)]
     pub verbose: bool,
+    /// Solve every problem of this JSON-lines file (docs/formats.md, "Batch problems"),
+    /// in parallel, writing one result line each to --out as soon as it is solved; a rerun
+    /// skips the problems already there.
+    #[arg(long)]
+    pub batch: Option<PathBuf>,
+    /// Threads of a batch (default: one per core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
 }
 
 fn bad_input(msg: impl std::fmt::Display) -> anyhow::Result<ExitCode> {
@@ -52,8 +63,55 @@ fn bad_input(msg: impl std::fmt::Display) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::from(2))
 }
 
+/// The command line's settings overrides, applied to the primary settings and to every
+/// fallback.
+fn apply_overrides(args: &SolveArgs, spec: &mut PostureSpec) -> Result<(), String> {
+    if let Some(h) = &args.hessian {
+        let u = HessianUpdate::parse(h).ok_or_else(|| {
+            format!("--hessian: unknown update '{h}' (bfgs, bfgs-self-scaled, sr1)")
+        })?;
+        for s in spec.settings.attempts_mut() {
+            s.hessian_update = u;
+            s.restoration_hessian_update = u;
+        }
+    }
+    if let Some(h) = &args.hessian_mode {
+        let m = HessianMode::parse(h)
+            .ok_or_else(|| format!("--hessian-mode: unknown mode '{h}' (grouped, individual)"))?;
+        for s in spec.settings.attempts_mut() {
+            s.hessian_mode = m;
+        }
+    }
+    if let Some(n) = args.max_iterations {
+        for s in spec.settings.attempts_mut() {
+            s.max_iterations = n;
+        }
+    }
+    Ok(())
+}
+
+/// Runs `postura solve --batch`.
+fn run_batch(args: &SolveArgs, batch: &std::path::Path) -> anyhow::Result<ExitCode> {
+    if args.scenario.is_some() || args.json || args.repeats != 1 || args.verbose {
+        return bad_input("--batch takes no scenario, --json, --repeats or --verbose (the scenarios are in the problem file)");
+    }
+    let Some(out) = &args.out else {
+        return bad_input("--batch needs --out RESULTS.jsonl");
+    };
+    if args.jobs == Some(0) {
+        return bad_input("--jobs: at least 1");
+    }
+    let opts = ScenarioOptions::resolve(args.robots.clone());
+    super::batch::run(batch, out, args.jobs, &opts, &|spec| {
+        apply_overrides(args, spec)
+    })
+}
+
 /// Runs `postura solve`.
 pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
+    if let Some(batch) = &args.batch {
+        return run_batch(args, batch);
+    }
     if let (Some(out), Some(scn)) = (&args.out, &args.scenario) {
         if super::same_file(out, scn) {
             return bad_input(format!(
@@ -93,46 +151,20 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
             eprintln!("warning: robot '{}': {w}", r.name);
         }
     }
-    // Command-line overrides apply to the primary settings and to every fallback.
-    if let Some(h) = &args.hessian {
-        match HessianUpdate::parse(h) {
-            Some(u) => {
-                for s in spec.settings.attempts_mut() {
-                    s.hessian_update = u;
-                    s.restoration_hessian_update = u;
-                }
-            }
-            None => {
-                return bad_input(format!(
-                    "--hessian: unknown update '{h}' (bfgs, bfgs-self-scaled, sr1)"
-                ))
-            }
-        }
-    }
-    if let Some(h) = &args.hessian_mode {
-        match HessianMode::parse(h) {
-            Some(m) => {
-                for s in spec.settings.attempts_mut() {
-                    s.hessian_mode = m;
-                }
-            }
-            None => {
-                return bad_input(format!(
-                    "--hessian-mode: unknown mode '{h}' (grouped, individual)"
-                ))
-            }
-        }
-    }
-    if let Some(n) = args.max_iterations {
-        for s in spec.settings.attempts_mut() {
-            s.max_iterations = n;
-        }
+    if let Err(e) = apply_overrides(args, &mut spec) {
+        return bad_input(e);
     }
     let repeats = args.repeats.max(1);
     let mut solver = None;
     let mut times = Vec::with_capacity(repeats);
     let mut last = None;
+    let bar = if repeats > 1 {
+        super::progress::bar(repeats as u64, "solving")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
     for _ in 0..repeats {
+        bar.inc(1);
         let mut problem = match spec.clone().build() {
             Ok(p) => p,
             Err(e) => return bad_input(e),
@@ -142,6 +174,7 @@ pub fn run(args: &SolveArgs) -> anyhow::Result<ExitCode> {
         times.push(sol.solve_time_s);
         last = Some((sol, raw));
     }
+    bar.finish_and_clear();
     let (sol, raw) = last.expect("at least one solve");
     if args.verbose {
         for r in &raw.log {

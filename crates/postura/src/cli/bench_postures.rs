@@ -15,7 +15,7 @@ use postura_bench::bench_postures::{
     generate_problems, plot_fig9, run_problems, summarize, table, BenchExport, BenchOptions,
     BenchRobot, CostChoice, Effectors, HessianOption, RunInfo, DEFAULT_ACTIVATION,
 };
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -132,20 +132,6 @@ fn resolve(p: &str) -> PathBuf {
     }
 }
 
-fn progress_bar(len: u64, msg: String) -> indicatif::ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let b = indicatif::ProgressBar::new(len);
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "{msg} [{bar:30}] {pos}/{len} {elapsed_precise} (eta {eta})",
-    ) {
-        b.set_style(style.progress_chars("=> "));
-    }
-    b.set_message(msg);
-    b
-}
-
 /// Runs the benchmark.
 pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
     if args.problems == 0 {
@@ -231,7 +217,7 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
     let mut summaries = Vec::new();
     let stdout = std::io::stdout();
     for &contacts in &args.contacts {
-        let bar = progress_bar(
+        let bar = super::progress::bar(
             args.problems as u64,
             format!("{} {contacts} contacts: generating", robot.name()),
         );
@@ -255,7 +241,7 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
             );
         }
         let solves = problems.len() * args.fractions.len() * hessians.len();
-        let bar = progress_bar(
+        let bar = super::progress::bar(
             solves as u64,
             format!("{} {contacts} contacts: solving", robot.name()),
         );

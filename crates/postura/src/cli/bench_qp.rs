@@ -434,7 +434,9 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
     // The result of each instance (None: refused).
     let mut results: Vec<Option<Timed>> = vec![];
     let mut optimal = 0;
+    let bar = super::progress::bar(read.len() as u64, "postura-qp");
     for (k, inst) in read.iter().enumerate() {
+        bar.inc(1);
         let timed = match inst {
             Ok(inst) => time_postura(&mut solver, inst, None, reps),
             Err(e) => Err(anyhow::anyhow!("{e}")),
@@ -464,6 +466,7 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
         }));
         results.push(Some(t));
     }
+    bar.finish_and_clear();
     let same = |f: fn(&(usize, usize)) -> usize| {
         let v: Vec<usize> = sizes.iter().map(f).collect();
         match v.first() {
@@ -493,7 +496,9 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
         let mut rng = ChaCha8Rng::seed_from_u64(20180101);
         let (mut warm_times, mut pcold_times, mut ratios) = (vec![], vec![], vec![]);
         let mut warm_kkt = 0.0f64;
+        let bar = super::progress::bar(results.iter().flatten().count() as u64, "warm starts");
         for (k, inst, res) in solved() {
+            bar.inc(1);
             let pert = perturbed(inst, &mut rng);
             let cold = time_postura(&mut solver, &pert, None, reps);
             let warm = time_postura(&mut solver, &pert, Some(&res.active), reps);
@@ -509,6 +514,7 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
             pcold_times.push(cold.time);
             ratios.push(cold.time / warm.time);
         }
+        bar.finish_and_clear();
         out["warm_median_time_s"] = num(median(&mut warm_times));
         out["perturbed_cold_median_time_s"] = num(median(&mut pcold_times));
         out["warm_speedup_median"] = num(median(&mut ratios));
@@ -518,7 +524,9 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
     if args.clarabel_repeats > 0 {
         let (mut ctimes, mut ratios) = (vec![], vec![]);
         let mut max_obj_diff = 0.0f64;
+        let bar = super::progress::bar(results.iter().flatten().count() as u64, "clarabel");
         for (k, inst, res) in solved() {
+            bar.inc(1);
             let mut t = vec![];
             let mut last = None;
             for _ in 0..args.clarabel_repeats {
@@ -540,6 +548,7 @@ pub fn run(args: &QpBenchArgs) -> anyhow::Result<ExitCode> {
                 }
             }
         }
+        bar.finish_and_clear();
         let cmed = median(&mut ctimes);
         out["clarabel_median_time_s"] = num(cmed);
         out["ratio_clarabel_over_postura"] =

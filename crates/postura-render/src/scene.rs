@@ -12,6 +12,10 @@ use postura_robot::{
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
+/// Height (m) above the lowest upward contact point within which contact points count in
+/// the support polygon.
+pub const SUPPORT_LEVEL: f64 = 0.02;
+
 /// Where robot files are found and which shapes stand for the links.
 #[derive(Debug, Clone)]
 pub struct SceneOptions {
@@ -205,7 +209,8 @@ impl Scene {
 
     /// The support polygon: the convex hull, in the horizontal plane, of the points of
     /// the contacts whose normal points up (within 30°) — their corners for planar
-    /// contacts —, at the mean height of those points. Empty without such contacts.
+    /// contacts — at the lowest such level (within [`SUPPORT_LEVEL`] of the lowest
+    /// point), drawn at that height. Empty without such contacts.
     pub fn support_polygon(&self) -> Vec<Vector3<f64>> {
         let up = self.up();
         let pts: Vec<Vector3<f64>> = self
@@ -223,10 +228,14 @@ impl Scene {
                 }
             })
             .collect();
-        if pts.is_empty() {
+        // The lowest level only: a hand on a table is no ground support.
+        let Some(h) = pts.iter().map(|p| p.dot(&up)).min_by(f64::total_cmp) else {
             return Vec::new();
-        }
-        let h = pts.iter().map(|p| p.dot(&up)).sum::<f64>() / pts.len() as f64;
+        };
+        let pts: Vec<Vector3<f64>> = pts
+            .into_iter()
+            .filter(|p| p.dot(&up) <= h + SUPPORT_LEVEL)
+            .collect();
         let (e1, e2) = mesh::orthonormal_pair(&up);
         let flat: Vec<(f64, f64)> = pts.iter().map(|p| (p.dot(&e1), p.dot(&e2))).collect();
         convex_hull_2d(flat)

@@ -270,7 +270,7 @@ fn draw_forces(
 
 /// A round value near `x` (1, 2 or 5 times a power of ten, at most `x`).
 fn round_down(x: f64) -> f64 {
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return 0.0;
     }
     let p = 10f64.powf(x.log10().floor());

@@ -51,7 +51,7 @@ impl Canvas {
             (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0)
         };
         let area = edge(t[0], t[1], t[2].0, t[2].1);
-        if !(area.abs() > 1e-9) {
+        if area.is_nan() || area.abs() <= 1e-9 {
             return;
         }
         let fx = |f: fn(f64, f64) -> f64| f(f(t[0].0, t[1].0), t[2].0);

@@ -151,7 +151,7 @@ fn quat(v: &Value, at: &str) -> Result<[f64; 4], RenderError> {
 
 fn rotation(q: [f64; 4], at: &str) -> Result<nalgebra::Matrix3<f64>, RenderError> {
     let q = nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]);
-    if !(q.norm() > 1e-9) {
+    if q.norm().is_nan() || q.norm() <= 1e-9 {
         return Err(field(at, "zero quaternion"));
     }
     Ok(*nalgebra::UnitQuaternion::from_quaternion(q)
@@ -428,7 +428,10 @@ fn robot(
     })
 }
 
-fn environment(env: &Value) -> Result<(Vec<ScenePlane>, Vec<(String, Vec<Tri>)>), RenderError> {
+/// The planes and the solids (name, triangles) of the environment.
+type Environment = (Vec<ScenePlane>, Vec<(String, Vec<Tri>)>);
+
+fn environment(env: &Value) -> Result<Environment, RenderError> {
     let list = env
         .as_array()
         .ok_or_else(|| field("environment", "expected a list"))?;

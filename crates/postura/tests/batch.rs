@@ -28,7 +28,7 @@ fn write_problems(path: &Path) {
             "{{\"id\": \"seed-{k}\", \"seed\": {k}, \"perturbation\": 0.05}}\n"
         ));
     }
-    text.push_str("\n"); // blank lines are skipped
+    text.push('\n'); // blank lines are skipped
     text.push_str(
         "{\"id\": 8, \"start\": {\"joints\": {\"left_knee_joint\": 0.4, \"right_knee_joint\": 0.4}}}\n",
     );

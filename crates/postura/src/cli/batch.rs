@@ -24,6 +24,7 @@ use std::time::Instant;
 struct Done {
     id: Value,
     success: bool,
+    status: String,
 }
 
 /// The finished lines of an existing results file, by problem line number; a torn last
@@ -59,6 +60,7 @@ fn read_finished(out: &Path) -> anyhow::Result<BTreeMap<usize, Done>> {
                 done.entry(l as usize).or_insert(Done {
                     id: v.get("id").cloned().unwrap_or(Value::Null),
                     success: verified && converged,
+                    status: v["status"].as_str().unwrap_or("?").to_string(),
                 });
                 good_end = e + 1;
                 start = e + 1;
@@ -82,8 +84,11 @@ fn read_finished(out: &Path) -> anyhow::Result<BTreeMap<usize, Done>> {
     Ok(done)
 }
 
-/// The result line of one problem.
-fn solve_one(p: &BatchProblem, solvers: &mut HashMap<usize, FallbackSolver>) -> (String, bool) {
+/// The result line of one problem, whether it converged and verified, and its status.
+fn solve_one(
+    p: &BatchProblem,
+    solvers: &mut HashMap<usize, FallbackSolver>,
+) -> (String, bool, String) {
     let mut head = serde_json::Map::new();
     head.insert("line".into(), Value::from(p.line));
     head.insert("id".into(), p.id.clone());
@@ -92,7 +97,7 @@ fn solve_one(p: &BatchProblem, solvers: &mut HashMap<usize, FallbackSolver>) -> 
         Err(e) => {
             head.insert("status".into(), Value::from("error"));
             head.insert("message".into(), Value::from(e.to_string()));
-            return (Value::Object(head).to_string(), false);
+            return (Value::Object(head).to_string(), false, "error".into());
         }
     };
     let solver = solvers
@@ -101,12 +106,42 @@ fn solve_one(p: &BatchProblem, solvers: &mut HashMap<usize, FallbackSolver>) -> 
     let (sol, _) = problem.solve_with_fallback(solver);
     let report = verify(&sol, &VerifyTolerances::default());
     let ok = sol.status.is_converged() && report.passed();
+    let status = sol.status.as_str().to_string();
     let mut json = sol.to_json();
     json["verification"] = report.to_json();
     if let Value::Object(m) = json {
         head.extend(m);
     }
-    (Value::Object(head).to_string(), ok)
+    (Value::Object(head).to_string(), ok, status)
+}
+
+/// Every problem of the file, or the errors of all its bad lines.
+fn read_problems(
+    batch: &Path,
+    text: &str,
+    opts: &ScenarioOptions,
+    prepare: &dyn Fn(&mut postura_posture::PostureSpec) -> Result<(), String>,
+) -> Result<Vec<BatchProblem>, Vec<String>> {
+    let mut cache = ScenarioCache::default();
+    let mut problems = Vec::new();
+    let mut errors = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match parse_line(l, i + 1, batch, opts, &mut cache) {
+            Ok(mut p) => match prepare(&mut p.spec) {
+                Ok(()) => problems.push(p),
+                Err(e) => errors.push(format!("{}:{}: {e}", batch.display(), i + 1)),
+            },
+            Err(e) => errors.push(e),
+        }
+    }
+    if errors.is_empty() {
+        Ok(problems)
+    } else {
+        Err(errors)
+    }
 }
 
 /// Runs a batch. `prepare` applies the command line's settings overrides to each spec.
@@ -128,30 +163,18 @@ pub fn run(
         Ok(t) => t,
         Err(e) => return bad(format!("cannot read {}: {e}", batch.display())),
     };
-    let mut cache = ScenarioCache::default();
-    let mut problems = Vec::new();
-    let mut errors = Vec::new();
-    for (i, l) in text.lines().enumerate() {
-        if l.trim().is_empty() {
-            continue;
+    let problems = match read_problems(batch, &text, opts, prepare) {
+        Ok(p) => p,
+        Err(errors) => {
+            for e in errors.iter().take(20) {
+                eprintln!("error: {e}");
+            }
+            if errors.len() > 20 {
+                eprintln!("error: ... and {} more bad lines", errors.len() - 20);
+            }
+            return Ok(ExitCode::from(2));
         }
-        match parse_line(l, i + 1, batch, opts, &mut cache) {
-            Ok(mut p) => match prepare(&mut p.spec) {
-                Ok(()) => problems.push(p),
-                Err(e) => errors.push(format!("{}:{}: {e}", batch.display(), i + 1)),
-            },
-            Err(e) => errors.push(e),
-        }
-    }
-    if !errors.is_empty() {
-        for e in errors.iter().take(20) {
-            eprintln!("error: {e}");
-        }
-        if errors.len() > 20 {
-            eprintln!("error: ... and {} more bad lines", errors.len() - 20);
-        }
-        return Ok(ExitCode::from(2));
-    }
+    };
     let done = read_finished(out)?;
     let lines: HashMap<usize, &BatchProblem> = problems.iter().map(|p| (p.line, p)).collect();
     for (l, d) in &done {
@@ -178,6 +201,14 @@ pub fn run(
         .map_err(|e| anyhow::anyhow!("cannot open {}: {e}", out.display()))?;
     let writer = Mutex::new(file);
     let failed_now = AtomicUsize::new(0);
+    let statuses: Mutex<BTreeMap<String, usize>> = Mutex::new(BTreeMap::new());
+    for d in done.values() {
+        *statuses
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(d.status.clone())
+            .or_default() += 1;
+    }
     let write_error = Mutex::new(None);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs.unwrap_or(0))
@@ -188,7 +219,12 @@ pub fn run(
         pending
             .par_iter()
             .for_each_init(HashMap::new, |solvers, p| {
-                let (line, ok) = solve_one(p, solvers);
+                let (line, ok, status) = solve_one(p, solvers);
+                *statuses
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .entry(status)
+                    .or_default() += 1;
                 if !ok {
                     failed_now.fetch_add(1, Ordering::Relaxed);
                 }
@@ -221,6 +257,13 @@ pub fn run(
         problems.len() - failed,
         failed
     );
+    let list: Vec<String> = statuses
+        .into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .map(|(s, n)| format!("{s} {n}"))
+        .collect();
+    eprintln!("statuses: {}", list.join(", "));
     Ok(if failed == 0 {
         ExitCode::SUCCESS
     } else {

@@ -199,7 +199,7 @@ fn rotation(v: &Value, f: &str) -> Result<Matrix3<f64>, FieldError> {
                 num(&a[2], f)?,
                 num(&a[3], f)?,
             );
-            if !(q.norm() > 1e-9) {
+            if q.norm().is_nan() || q.norm() <= 1e-9 {
                 return Err((f.to_string(), "zero quaternion".into()));
             }
             Ok(*UnitQuaternion::from_quaternion(q)

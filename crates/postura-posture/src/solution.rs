@@ -4,7 +4,7 @@
 
 use super::build::*;
 use super::problem::*;
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use postura_sqp::{KktResiduals, SolveResult, Status};
 use std::sync::Arc;
 
@@ -330,6 +330,7 @@ fn environment_json(objects: &[EnvObject]) -> serde_json::Value {
                 }
                 j
             }
+            EnvShape::Surface { surface, placement } => surface_json(surface, placement),
         };
         j["name"] = json!(o.name);
         if let Some(m) = o.collision_margin {
@@ -338,6 +339,41 @@ fn environment_json(objects: &[EnvObject]) -> serde_json::Value {
         j
     });
     Value::Array(list.collect())
+}
+
+/// A parametric contact surface of the result JSON: its type and parameters (in its own
+/// frame, as in the scenario) with its world placement.
+fn surface_json(surface: &postura_expr::Surface, placement: &Isometry3<f64>) -> serde_json::Value {
+    use postura_expr::Surface;
+    use serde_json::json;
+    let t = placement.translation.vector;
+    let mut j = json!({"type": surface.kind_name(), "translation": [t.x, t.y, t.z],
+        "rotation_wxyz": quat_wxyz(&placement.rotation.to_rotation_matrix().into_inner())});
+    match surface {
+        Surface::Plane { half_extents } => {
+            if let Some(h) = half_extents {
+                j["half_extents"] = json!(h);
+            }
+        }
+        Surface::Sphere { radius } => j["radius"] = json!(radius),
+        Surface::Superellipsoid { radii, r, t } => {
+            j["radii"] = json!(radii);
+            j["exponents"] = json!([r, t]);
+        }
+        Surface::Capsule {
+            radius,
+            half_length,
+        }
+        | Surface::Cylinder {
+            radius,
+            half_length,
+        } => {
+            j["radius"] = json!(radius);
+            j["half_length"] = json!(half_length);
+        }
+        Surface::Segment { half_length } => j["half_length"] = json!(half_length),
+    }
+    j
 }
 
 impl PostureSolution {

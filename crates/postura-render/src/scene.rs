@@ -500,6 +500,11 @@ fn environment(env: &Value) -> Result<Environment, RenderError> {
             "box" => ConvexShape::Box {
                 half_extents: v("half_extents")?,
             },
+            "superellipsoid" | "cylinder" | "segment" => {
+                let pts = surface_points(o, kind, &at)?;
+                ConvexShape::hull(&pts)
+                    .ok_or_else(|| field(format!("{at}.type"), "degenerate surface"))?
+            }
             "mesh" => {
                 let pts = get(o, "vertices", &at)?
                     .as_array()
@@ -514,7 +519,7 @@ fn environment(env: &Value) -> Result<Environment, RenderError> {
             other => {
                 return Err(field(
                     format!("{at}.type"),
-                    format!("unknown object type '{other}' (plane, sphere, capsule, box, mesh)"),
+                    format!("unknown object type '{other}' (plane, sphere, capsule, box, mesh, superellipsoid, cylinder, segment)"),
                 ))
             }
         };
@@ -560,9 +565,87 @@ fn contact(c: &Value, at: &str) -> Result<SceneContact, RenderError> {
     })
 }
 
+/// Points sampled on a contact-only surface of the result (docs/formats.md,
+/// "environment"), in its own frame, whose convex hull draws it: a superellipsoid
+/// (eq. 33) on a latitude–longitude grid, a cylinder's two rims, a segment as a thin bar.
+fn surface_points(o: &Value, kind: &str, at: &str) -> Result<Vec<Vector3<f64>>, RenderError> {
+    let numbers = |key: &str, n: usize| -> Result<Vec<f64>, RenderError> {
+        let a = get(o, key, at)?
+            .as_array()
+            .filter(|a| a.len() == n)
+            .ok_or_else(|| field(format!("{at}.{key}"), format!("expected {n} numbers")))?;
+        a.iter()
+            .enumerate()
+            .map(|(k, x)| num(x, &format!("{at}.{key}[{k}]")))
+            .collect()
+    };
+    let scalar = |key: &str| num(get(o, key, at)?, &format!("{at}.{key}"));
+    // sign(c)|c|^e, the signed power of the superquadric parametrization.
+    let spow = |c: f64, e: f64| c.signum() * c.abs().powf(e);
+    let tau = std::f64::consts::TAU;
+    let mut pts = Vec::new();
+    match kind {
+        "superellipsoid" => {
+            let (radii, ex) = (numbers("radii", 3)?, numbers("exponents", 2)?);
+            for i in 0..=12 {
+                let eta = std::f64::consts::PI * (i as f64 / 12.0 - 0.5);
+                for k in 0..24 {
+                    let w = tau * k as f64 / 24.0;
+                    let (ce, se) = (spow(eta.cos(), 2.0 / ex[1]), spow(eta.sin(), 2.0 / ex[1]));
+                    pts.push(Vector3::new(
+                        radii[0] * ce * spow(w.cos(), 2.0 / ex[0]),
+                        radii[1] * ce * spow(w.sin(), 2.0 / ex[0]),
+                        radii[2] * se,
+                    ));
+                }
+            }
+        }
+        "cylinder" => {
+            let (r, h) = (scalar("radius")?, scalar("half_length")?);
+            for k in 0..32 {
+                let w = tau * k as f64 / 32.0;
+                for z in [-h, h] {
+                    pts.push(Vector3::new(r * w.cos(), r * w.sin(), z));
+                }
+            }
+        }
+        _ => {
+            let (h, r) = (scalar("half_length")?, 0.01);
+            for k in 0..8 {
+                let w = tau * k as f64 / 8.0;
+                for x in [-h, h] {
+                    pts.push(Vector3::new(x, r * w.cos(), r * w.sin()));
+                }
+            }
+        }
+    }
+    Ok(pts)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::convex_hull_2d;
+    use super::{convex_hull_2d, surface_points};
+
+    /// The sampled points lie on the surfaces: the superellipsoid's implicit function
+    /// (eq. 33) is 1, the cylinder's rims at radius ρ and ±h.
+    #[test]
+    fn surface_samples_lie_on_their_surfaces() {
+        let o = serde_json::json!({"radii": [0.3, 0.2, 0.4], "exponents": [4.0, 2.5]});
+        let pts = surface_points(&o, "superellipsoid", "e").unwrap();
+        for p in &pts {
+            let (x, y, z) = (p.x / 0.3, p.y / 0.2, p.z / 0.4);
+            let f = (x.abs().powf(4.0) + y.abs().powf(4.0)).powf(2.5 / 4.0) + z.abs().powf(2.5);
+            assert!((f - 1.0).abs() < 1e-9, "S = {f} at {p:?}");
+        }
+        let o = serde_json::json!({"radius": 0.05, "half_length": 0.4});
+        for p in surface_points(&o, "cylinder", "c").unwrap() {
+            assert!(((p.x * p.x + p.y * p.y).sqrt() - 0.05).abs() < 1e-12);
+            assert!((p.z.abs() - 0.4).abs() < 1e-12);
+        }
+        assert!(
+            surface_points(&serde_json::json!({"radii": [1, 2]}), "superellipsoid", "e").is_err()
+        );
+    }
 
     #[test]
     fn hull_of_a_square_with_an_inner_point() {

@@ -117,6 +117,15 @@ pub fn urdf() -> String {
         [0.2, 0.3, 0.15],
         Geo::Cyl(0.1, 0.12, [0.0, 0.0, 0.0], [half_pi, 0.0, 0.0]),
     );
+    add_legs(&mut b);
+    add_torso_and_head(&mut b);
+    add_arms(&mut b);
+    b.out.push_str("</robot>\n");
+    b.out
+}
+
+/// Both legs: hip yaw, roll and pitch, knee, ankle pitch and roll, and the sole frame.
+fn add_legs(b: &mut Builder) {
     for (side, s) in [("left", 1.0), ("right", -1.0)] {
         let n = |x: &str| format!("{side}_{x}");
         // Leg: hip yaw, roll, pitch (one point), knee, ankle pitch, roll.
@@ -227,6 +236,10 @@ pub fn urdf() -> String {
         );
         b.fixed(&n("sole_joint"), &n("foot"), &n("sole"), [0.02, 0.0, -0.08]);
     }
+}
+
+/// The torso (yaw, pitch: the chest) and the head (neck yaw, pitch) above the pelvis.
+fn add_torso_and_head(b: &mut Builder) {
     // Torso and head.
     b.link(
         "torso_yaw_link",
@@ -296,6 +309,11 @@ pub fn urdf() -> String {
         10.0,
         6.0,
     );
+}
+
+/// Both arms: shoulder pitch, roll and yaw, elbow, wrist yaw, pitch and roll, and the hand
+/// with its palm frame.
+fn add_arms(b: &mut Builder) {
     // Arms.
     for (side, s) in [("left", 1.0), ("right", -1.0)] {
         let n = |x: &str| format!("{side}_{x}");
@@ -422,8 +440,6 @@ pub fn urdf() -> String {
         );
         b.fixed(&n("hand_joint"), &n("palm"), &n("hand"), [0.0, 0.0, -0.08]);
     }
-    b.out.push_str("</robot>\n");
-    b.out
 }
 
 /// The half-sitting posture of the built-in humanoid (joint name, value).

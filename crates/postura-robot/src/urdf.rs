@@ -159,15 +159,110 @@ fn check_limit(
     Ok(())
 }
 
-/// Converts a parsed URDF into a model; `without_limit` lists the joints that have no
-/// `<limit>` element ([`joints_without_limit`]).
-pub(crate) fn build_model(
-    robot: &urdf_rs::Robot,
-    root: RootKind,
-    gravity: Vector3<f64>,
-    mesh_roots: Vec<PathBuf>,
+/// A link's inertial (in the link frame) and its collision and visual elements.
+fn link_parts(
+    l: &urdf_rs::Link,
+) -> Result<(LinkInertial, Vec<CollisionElement>, Vec<CollisionElement>), RobotError> {
+    let name = &l.name;
+    let inertial = {
+        let m = l.inertial.mass.value;
+        if !(m.is_finite() && m >= 0.0) {
+            return Err(RobotError::InvalidValue {
+                field: format!("mass of link `{name}`"),
+                value: m.to_string(),
+            });
+        }
+        let (r, c) = pose(
+            || format!("inertial origin of link `{name}`"),
+            &l.inertial.origin,
+        )?;
+        let local = check_inertia(name, &l.inertial.inertia)?;
+        LinkInertial {
+            mass: m,
+            com: c,
+            inertia: r * local * r.transpose(),
+        }
+    };
+    let mut collisions = Vec::new();
+    for col in &l.collision {
+        let (r, t) = pose(|| format!("collision origin of link `{name}`"), &col.origin)?;
+        collisions.push(CollisionElement {
+            rotation: r,
+            translation: t,
+            geometry: geometry(name, &col.geometry)?,
+        });
+    }
+    let mut visuals = Vec::new();
+    for vis in &l.visual {
+        let (r, t) = pose(|| format!("visual origin of link `{name}`"), &vis.origin)?;
+        visuals.push(CollisionElement {
+            rotation: r,
+            translation: t,
+            geometry: geometry(name, &vis.geometry)?,
+        });
+    }
+    Ok((inertial, collisions, visuals))
+}
+
+/// A movable joint's description: unit axis, limits (none for a continuous joint),
+/// effort and velocity limits (infinite when absent or not positive).
+fn movable_joint(
+    j: &urdf_rs::Joint,
+    kind: JointKind,
+    parent_link: usize,
+    child_link: usize,
     without_limit: &HashSet<String>,
-) -> Result<Model, RobotError> {
+) -> Result<JointInfo, RobotError> {
+    let jn = &j.name;
+    let a = finite3(|| format!("axis of joint `{jn}`"), j.axis.xyz.0)?;
+    let n = a.norm();
+    if n < 1e-12 {
+        return Err(RobotError::InvalidValue {
+            field: format!("axis of joint `{jn}`"),
+            value: "zero vector".into(),
+        });
+    }
+    let lim = &j.limit;
+    check_limit(jn, kind, lim, without_limit)?;
+    let (lower, upper) = if kind == JointKind::Continuous {
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        (lim.lower, lim.upper)
+    };
+    if lower.is_nan() || upper.is_nan() || lower > upper {
+        return Err(RobotError::InvalidValue {
+            field: format!("limits of joint `{jn}`"),
+            value: format!("[{lower}, {upper}]"),
+        });
+    }
+    let positive = |v: f64| {
+        if v.is_finite() && v > 0.0 {
+            v
+        } else {
+            f64::INFINITY
+        }
+    };
+    let info = JointInfo {
+        name: jn.clone(),
+        kind,
+        axis: a / n,
+        lower,
+        upper,
+        effort: positive(lim.effort),
+        velocity: positive(lim.velocity),
+        parent_link,
+        child_link,
+    };
+    Ok(info)
+}
+
+/// Link indices by name, the joints under each link, the root link.
+type LinkTree = (HashMap<String, usize>, Vec<Vec<usize>>, usize);
+
+/// The tree of links and joints: each joint's parent and child links exist, names are
+/// unique, every link but one (the root) is the child of exactly one joint. Returns the
+/// link indices by name, the joints under each link and the root link.
+fn link_tree(robot: &urdf_rs::Robot) -> Result<LinkTree, RobotError> {
     if robot.links.is_empty() {
         return Err(RobotError::MalformedUrdf("no <link> element".into()));
     }
@@ -225,7 +320,19 @@ pub(crate) fn build_model(
             format!("several root links: {}", names.join(", "))
         }));
     }
-    let root_link = roots[0];
+    Ok((link_by_name, children, roots[0]))
+}
+
+/// Converts a parsed URDF into a model; `without_limit` lists the joints that have no
+/// `<limit>` element ([`joints_without_limit`]).
+pub(crate) fn build_model(
+    robot: &urdf_rs::Robot,
+    root: RootKind,
+    gravity: Vector3<f64>,
+    mesh_roots: Vec<PathBuf>,
+    without_limit: &HashSet<String>,
+) -> Result<Model, RobotError> {
+    let (link_by_name, children, root_link) = link_tree(robot)?;
 
     // Depth-first traversal; a node is created when the child link of a movable joint
     // is popped, so nodes come in depth-first pre-order.
@@ -269,43 +376,7 @@ pub(crate) fn build_model(
         }
         let l = &robot.links[li];
         let name = l.name.clone();
-        let inertial = {
-            let m = l.inertial.mass.value;
-            if !(m.is_finite() && m >= 0.0) {
-                return Err(RobotError::InvalidValue {
-                    field: format!("mass of link `{name}`"),
-                    value: m.to_string(),
-                });
-            }
-            let (r, c) = pose(
-                || format!("inertial origin of link `{name}`"),
-                &l.inertial.origin,
-            )?;
-            let local = check_inertia(&name, &l.inertial.inertia)?;
-            LinkInertial {
-                mass: m,
-                com: c,
-                inertia: r * local * r.transpose(),
-            }
-        };
-        let mut collisions = Vec::new();
-        for col in &l.collision {
-            let (r, t) = pose(|| format!("collision origin of link `{name}`"), &col.origin)?;
-            collisions.push(CollisionElement {
-                rotation: r,
-                translation: t,
-                geometry: geometry(&name, &col.geometry)?,
-            });
-        }
-        let mut visuals = Vec::new();
-        for vis in &l.visual {
-            let (r, t) = pose(|| format!("visual origin of link `{name}`"), &vis.origin)?;
-            visuals.push(CollisionElement {
-                rotation: r,
-                translation: t,
-                geometry: geometry(&name, &vis.geometry)?,
-            });
-        }
+        let (inertial, collisions, visuals) = link_parts(l)?;
         links[li] = Some(LinkInfo {
             name: name.clone(),
             node,
@@ -344,45 +415,7 @@ pub(crate) fn build_model(
                     stack.push((child, node, r_in_node, t_in_node, Some(jn), None));
                 }
                 Some(kind) => {
-                    let a = finite3(|| format!("axis of joint `{jn}`"), j.axis.xyz.0)?;
-                    let n = a.norm();
-                    if n < 1e-12 {
-                        return Err(RobotError::InvalidValue {
-                            field: format!("axis of joint `{jn}`"),
-                            value: "zero vector".into(),
-                        });
-                    }
-                    let lim = &j.limit;
-                    check_limit(&jn, kind, lim, without_limit)?;
-                    let (lower, upper) = if kind == JointKind::Continuous {
-                        (f64::NEG_INFINITY, f64::INFINITY)
-                    } else {
-                        (lim.lower, lim.upper)
-                    };
-                    if lower.is_nan() || upper.is_nan() || lower > upper {
-                        return Err(RobotError::InvalidValue {
-                            field: format!("limits of joint `{jn}`"),
-                            value: format!("[{lower}, {upper}]"),
-                        });
-                    }
-                    let positive = |v: f64| {
-                        if v.is_finite() && v > 0.0 {
-                            v
-                        } else {
-                            f64::INFINITY
-                        }
-                    };
-                    let info = JointInfo {
-                        name: jn.clone(),
-                        kind,
-                        axis: a / n,
-                        lower,
-                        upper,
-                        effort: positive(lim.effort),
-                        velocity: positive(lim.velocity),
-                        parent_link: li,
-                        child_link: child,
-                    };
+                    let info = movable_joint(j, kind, li, child, without_limit)?;
                     let p = Pending {
                         info,
                         parent_node: node,

@@ -55,9 +55,9 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use postura_manifold::{so3_exp_matrix, so3_log_matrix};
 use postura_posture::{
-    verify, ConeModel, ContactGeometry, ContactSpec, CostSpec, PostureError, PostureProblem,
-    PostureSettings, PostureSolution, PostureSpec, RobotSpec, Support, VerifyTolerances,
-    WrenchModel,
+    verify, ConeModel, ContactGeometry, ContactSpec, CostSpec, EquilibriumForm, PostureError,
+    PostureProblem, PostureSettings, PostureSolution, PostureSpec, RobotSpec, Support,
+    VerifyTolerances, WrenchModel,
 };
 use postura_robot::{
     load_robot, CollisionModel, CollisionOptions, ConvexShape, Data, Model, RootKind,
@@ -594,6 +594,10 @@ pub struct BenchOptions {
     pub max_candidates_factor: usize,
     /// Index of a kept problem whose solves print their per-iteration log on stderr.
     pub trace: Option<usize>,
+    /// Whether the robot's joint torques are bounded by its effort limits (eq. 3).
+    pub torque_limits: bool,
+    /// How the equilibrium (6) is written.
+    pub equilibrium: EquilibriumForm,
 }
 
 impl Default for BenchOptions {
@@ -607,6 +611,8 @@ impl Default for BenchOptions {
             max_iterations: None,
             max_candidates_factor: 20,
             trace: None,
+            torque_limits: true,
+            equilibrium: EquilibriumForm::Auto,
         }
     }
 }
@@ -883,7 +889,7 @@ pub fn problem_spec(
             model: Arc::clone(model),
             initial: q_rand.to_vec(),
             initial_base_given: true,
-            torque_limits: true,
+            torque_limits: opts.torque_limits,
             self_collision: Some(SELF_COLLISION_MARGIN),
             self_collision_activation: opts.self_collision_activation,
             collision: Some(Arc::clone(&robot.collision)),
@@ -896,6 +902,7 @@ pub fn problem_spec(
         settings: PostureSettings {
             solver: settings,
             fallbacks: Vec::new(),
+            equilibrium: opts.equilibrium,
             ..PostureSettings::default()
         },
     })

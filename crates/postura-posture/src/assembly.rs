@@ -8,6 +8,7 @@ use crate::entity::{contact_frames, FrameRef};
 use crate::features::{self, FeatureGraph};
 use crate::functions::*;
 use crate::problem::*;
+use crate::settings::EquilibriumForm;
 use crate::state::shared_robot;
 use nalgebra::{Matrix3, Vector3};
 use postura_manifold::{make, ManifoldRef};
@@ -291,6 +292,15 @@ impl<'s> Assembly<'s> {
                 .add_variable(&format!("{} wrench", c.name), make::real(n), &init)
                 .map_err(pb(&item))?;
             b.set_typical_step(v, &vec![1.0; n]).map_err(pb(&item))?;
+            let var = self
+                .graph
+                .context()
+                .variable(v, &format!("{} wrench", c.name), make::real(n), &init)
+                .map_err(|e| invalid(&item, e.to_string()))?;
+            let frame = contact_frames(spec, c)?.0;
+            let force = crate::wrenches::ContactForce::of_contact(spec, ci, frame, var);
+            self.graph.add_contact_force(ci, force);
+            let b = &mut self.b;
             if !torque_cost {
                 b.set_initial_curvature(v, &vec![spec.settings.force_initial_curvature; n])
                     .map_err(pb(&item))?;
@@ -385,18 +395,36 @@ impl<'s> Assembly<'s> {
         let spec = self.spec;
         let rs = &spec.robots[ri];
         let item = format!("robot '{}' statics", rs.name);
-        let rv = &self.robot_vars[ri];
         let eq = rs.model.is_free_flyer();
         if !eq && !rs.torque_limits {
             return Ok(());
         }
-        let (layouts, args) = spec.robot_wrench_args(ri, rv, &self.force_vars);
         let unit = spec.force_unit(ri);
+        let on_graph = eq
+            && match spec.settings.equilibrium {
+                EquilibriumForm::InverseStatics => false,
+                EquilibriumForm::GeometricLayer => true,
+                EquilibriumForm::Auto => !rs.torque_limits,
+            };
+        if on_graph {
+            let contacts: Vec<usize> = (0..spec.contacts.len())
+                .filter(|&ci| spec.contacts[ci].robot == ri)
+                .collect();
+            let weight = rs.model.total_mass() * rs.model.gravity();
+            let feature = self.graph.equilibrium(ri, &contacts, weight, unit)?;
+            let name = format!("{} equilibrium", rs.name);
+            self.graph.add_constraint(&mut self.b, &feature, &name)?;
+            if !rs.torque_limits {
+                return Ok(());
+            }
+        }
+        let rv = &self.robot_vars[ri];
+        let (layouts, args) = spec.robot_wrench_args(ri, rv, &self.force_vars);
         let f = Statics::new(
             format!("{} statics", rs.name),
             rv.state.clone(),
             layouts,
-            eq,
+            eq && !on_graph,
             rs.torque_limits,
             unit,
         );
@@ -404,7 +432,7 @@ impl<'s> Assembly<'s> {
         let mut lo = vec![0.0; m];
         let mut hi = vec![0.0; m];
         if rs.torque_limits {
-            let base = if eq { 6 } else { 0 };
+            let base = if eq && !on_graph { 6 } else { 0 };
             for (j, e) in rs.model.effort_limits().iter().enumerate() {
                 let e = if *e > 0.0 { *e } else { f64::INFINITY };
                 lo[base + j] = -e / unit;

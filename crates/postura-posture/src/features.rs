@@ -122,6 +122,9 @@ pub struct FeatureGraph {
     robots: Vec<RobotNodes>,
     /// The frames F(u) of the surface contacts, by contact index.
     surface_points: HashMap<usize, Frame>,
+    /// The contacts' force variables and where they act, by contact index
+    /// ([`crate::wrenches`]).
+    pub(crate) forces: HashMap<usize, crate::wrenches::ContactForce>,
 }
 
 impl Default for FeatureGraph {
@@ -137,6 +140,7 @@ impl FeatureGraph {
             ctx: Context::new(),
             robots: Vec::new(),
             surface_points: HashMap::new(),
+            forces: HashMap::new(),
         }
     }
 

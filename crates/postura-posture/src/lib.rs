@@ -23,6 +23,7 @@ pub mod state;
 pub mod surfaces;
 pub mod verify;
 mod verify_surface;
+pub mod wrenches;
 
 pub use build::PostureProblem;
 pub use entity::{Entity, FrameRef};
@@ -35,6 +36,6 @@ pub use problem::{
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
-pub use settings::PostureSettings;
+pub use settings::{EquilibriumForm, PostureSettings};
 pub use solution::{ContactWrench, PostureSolution, RobotPosture, SurfaceLocation};
 pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};

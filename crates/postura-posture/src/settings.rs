@@ -31,6 +31,24 @@ pub struct PostureSettings {
     /// all); a unit initial curvature there makes BFGS crawl near the solution. Not applied
     /// when the cost has a torque term, which weighs the forces through Jᵀf.
     pub force_initial_curvature: f64,
+    /// How the static equilibrium (6) of a free-floating robot is written.
+    pub equilibrium: EquilibriumForm,
+}
+
+/// The two formulations of a free-floating robot's static equilibrium (paper eq. 6). Both
+/// constrain the same set: the contact wrenches balance the weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EquilibriumForm {
+    /// The residual base wrench of the robot layer's inverse statics (Alg. 1–2), the 6
+    /// base rows of the torque function.
+    InverseStatics,
+    /// Newton–Euler on the geometric layer from the contact wrenches
+    /// ([`crate::FeatureGraph::equilibrium`]): force and moment about the centre of mass.
+    GeometricLayer,
+    /// The geometric layer when the robot has no torque limits, the inverse statics when
+    /// it has: its base rows then come with the joint torques it computes anyway.
+    #[default]
+    Auto,
 }
 
 impl PostureSettings {
@@ -93,6 +111,7 @@ impl PostureSettings {
             solver,
             fallbacks,
             force_initial_curvature: Self::FORCE_INITIAL_CURVATURE,
+            equilibrium: EquilibriumForm::default(),
         }
     }
 

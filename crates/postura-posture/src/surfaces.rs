@@ -206,16 +206,9 @@ impl Assembly<'_> {
             return Ok(());
         };
         let item = format!("contact '{}'", c.name);
-        let v = self.force_vars[ci];
-        let x = self.b.variables()[v.0].initial.clone();
-        let ctx = self.graph.context().clone();
-        let m = postura_manifold::make::real(x.len());
-        let name = format!("{} wrench", c.name);
-        let var = ctx
-            .variable(v, &name, m, &x)
-            .map_err(|e| invalid(&item, e.to_string()))?;
+        let var = self.graph.force_variable(ci)?;
         let f = var.as_array().map_err(|e| invalid(&item, e.to_string()))?;
-        let feature = friction_in_frame(&f, x.len() / 3, fc, friction)?;
+        let feature = friction_in_frame(&f, f.len() / 3, fc, friction)?;
         let name = format!("{} friction on the surface", c.name);
         self.graph.add_constraint(&mut self.b, &feature, &name)
     }

@@ -15,6 +15,7 @@ use postura_bench::bench_postures::{
     generate_problems, plot_fig9, run_problems, summarize, table, BenchExport, BenchOptions,
     BenchRobot, CostChoice, Effectors, HessianOption, RunInfo, DEFAULT_ACTIVATION,
 };
+use postura_posture::EquilibriumForm;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -67,6 +68,14 @@ pub struct BenchPosturesArgs {
     /// Override the solver's main-phase iteration limit.
     #[arg(long)]
     pub max_iterations: Option<usize>,
+    /// Leave the joint torques unbounded (no torque limits, eq. 3).
+    #[arg(long)]
+    pub no_torque_limits: bool,
+    /// How the equilibrium (6) is written: auto (the default), geometric (Newton–Euler on
+    /// the geometric layer from the contact wrenches) or inverse-statics (the base rows of
+    /// the robot layer's inverse statics).
+    #[arg(long, default_value = "auto", value_parser = parse_equilibrium)]
+    pub equilibrium: EquilibriumForm,
     /// End-effector overrides (boxed: keeps the command enum small).
     #[command(flatten)]
     pub effectors: Box<EffectorArgs>,
@@ -114,6 +123,17 @@ pub struct HessianList(pub Vec<HessianOption>);
 
 fn parse_hessians(s: &str) -> Result<HessianList, String> {
     HessianOption::parse_list(s).map(HessianList)
+}
+
+fn parse_equilibrium(s: &str) -> Result<EquilibriumForm, String> {
+    match s {
+        "auto" => Ok(EquilibriumForm::Auto),
+        "geometric" => Ok(EquilibriumForm::GeometricLayer),
+        "inverse-statics" => Ok(EquilibriumForm::InverseStatics),
+        _ => Err(format!(
+            "unknown equilibrium form '{s}' (auto, geometric, inverse-statics)"
+        )),
+    }
 }
 
 fn parse_cost(s: &str) -> Result<CostChoice, String> {
@@ -200,6 +220,8 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
         cost: args.cost,
         max_iterations: args.max_iterations,
         trace: args.trace,
+        torque_limits: !args.no_torque_limits,
+        equilibrium: args.equilibrium,
         ..BenchOptions::default()
     };
     let info = RunInfo {

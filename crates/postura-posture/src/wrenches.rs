@@ -1,0 +1,202 @@
+//! Contact wrenches on the geometric layer, and the static equilibrium written with them.
+//!
+//! A contact's force variable holds, in units of the robot's force unit s, the world
+//! coordinates of one point force per application point (the corners of a sole, or the
+//! contact point) or of a force and a couple at the contact point ([`WrenchModel`]). The
+//! application points are points of the contact's robot-side frame C (its
+//! [`FrameRef`]); the force on each is a World vector. [`FeatureGraph::contact_wrench`]
+//! gives the contact's resultant as a [`Wrench`] of the geometric layer, at C's origin,
+//! and [`FeatureGraph::equilibrium`] writes the Newton–Euler equilibrium of a robot
+//! (paper eq. 6) from the same points and vectors: Σ f + m g = 0 and
+//! Σ (P − G) × f + Σ couples = 0 about the centre of mass G.
+//!
+//! The robot layer's inverse statics ([`crate::functions::Statics`]) reads the same
+//! points: its wrench layout ([`PostureSpec::wrench_layout`]) is the contact frame's
+//! offset on its link applied to the same application points.
+
+use crate::entity::FrameRef;
+use crate::features::{Feature, FeatureGraph};
+use crate::problem::{invalid, PostureError, PostureSpec, WrenchModel};
+use nalgebra::Vector3;
+use postura_expr::{Coordinate, Point, Variable, VectorLike, Wrench};
+
+/// A contact's force variable in the graph and where its forces act.
+#[derive(Debug, Clone)]
+pub struct ContactForce {
+    /// Robot index.
+    pub robot: usize,
+    /// The robot-side contact frame C.
+    pub frame: FrameRef,
+    /// The application points, in C.
+    pub points: Vec<Vector3<f64>>,
+    /// Whether the variable is a force and a couple (R^6) at C's origin.
+    pub with_couple: bool,
+    /// The force unit s (N): the variable holds forces divided by s.
+    pub scale: f64,
+    /// The graph variable.
+    pub var: Variable,
+}
+
+impl ContactForce {
+    /// The application points and the force model of contact `c` of `spec`.
+    pub(crate) fn of_contact(
+        spec: &PostureSpec,
+        contact: usize,
+        frame: FrameRef,
+        var: Variable,
+    ) -> Self {
+        let c = &spec.contacts[contact];
+        let (points, with_couple) = match &c.wrench {
+            WrenchModel::Corners(cs) => (cs.clone(), false),
+            WrenchModel::Force => (vec![Vector3::zeros()], false),
+            WrenchModel::Wrench => (vec![Vector3::zeros()], true),
+        };
+        Self {
+            robot: c.robot,
+            frame,
+            points,
+            with_couple,
+            scale: spec.force_unit(c.robot),
+            var,
+        }
+    }
+}
+
+/// The force of one application point: the point and the force on it (World).
+pub struct PointForce {
+    /// The application point (World coordinates).
+    pub point: Point,
+    /// The force (World coordinates, N).
+    pub force: postura_expr::Vector,
+}
+
+impl FeatureGraph {
+    /// Registers contact `contact`'s force variable (see [`ContactForce`]).
+    pub(crate) fn add_contact_force(&mut self, contact: usize, force: ContactForce) {
+        self.forces.insert(contact, force);
+    }
+
+    fn contact_force(&self, contact: usize) -> Result<ContactForce, PostureError> {
+        self.forces.get(&contact).cloned().ok_or_else(|| {
+            invalid(
+                "contact wrench",
+                format!("contact index {contact} has no force variable"),
+            )
+        })
+    }
+
+    /// The force variable of contact `contact` (its graph variable, in force units).
+    pub fn force_variable(&self, contact: usize) -> Result<Variable, PostureError> {
+        Ok(self.contact_force(contact)?.var)
+    }
+
+    /// The point forces of a contact (one per application point), in N, and its couple
+    /// (N·m, World) for a force-and-couple contact.
+    pub fn point_forces(
+        &mut self,
+        contact: usize,
+    ) -> Result<(Vec<PointForce>, Option<postura_expr::Vector>), PostureError> {
+        let cf = self.contact_force(contact)?;
+        let frame = self.frame(&cf.frame)?;
+        let world = self.world();
+        let item = "contact wrench";
+        let f = cf
+            .var
+            .as_array()
+            .map_err(|e| invalid(item, e.to_string()))?;
+        let part = |k: usize| -> Result<Coordinate, PostureError> {
+            f.coordinate(3 * k)
+                .map(|x| x * cf.scale)
+                .ok_or_else(|| invalid(item, "force variable too short"))
+        };
+        let mut out = Vec::with_capacity(cf.points.len());
+        for (k, p) in cf.points.iter().enumerate() {
+            out.push(PointForce {
+                point: frame.point_at((*p).into()).express_in(&world),
+                force: world.vector(&part(k)?),
+            });
+        }
+        let couple = if cf.with_couple {
+            Some(world.vector(&part(1)?))
+        } else {
+            None
+        };
+        Ok((out, couple))
+    }
+
+    /// The wrench that contact `contact` applies to its robot, at the origin of its
+    /// contact frame, in World coordinates (N, N·m).
+    pub fn contact_wrench(&mut self, contact: usize) -> Result<Wrench, PostureError> {
+        let cf = self.contact_force(contact)?;
+        let world = self.world();
+        let origin = self.frame(&cf.frame)?.origin().express_in(&world);
+        let (forces, couple) = self.point_forces(contact)?;
+        let mut force = None::<postura_expr::Vector>;
+        let mut moment = couple;
+        for pf in forces {
+            let arm = &pf.point - &origin;
+            let m = arm.cross(&pf.force);
+            force = Some(match force {
+                None => pf.force,
+                Some(f) => &f + &pf.force,
+            });
+            moment = Some(match moment {
+                None => m,
+                Some(x) => &x + &m,
+            });
+        }
+        let zero = || world.vector_along([0.0; 3]);
+        Ok(Wrench::new(
+            &force.unwrap_or_else(zero),
+            &moment.unwrap_or_else(zero),
+            &origin,
+        ))
+    }
+
+    /// The static equilibrium of robot `robot` (paper eq. 6) under its contacts' wrenches
+    /// and its weight `m g`, about its centre of mass G, divided by `unit` (N):
+    /// `(Σ f + m g) / unit = 0` and `(Σ (P − G) × f + Σ couples) / unit = 0` (World
+    /// coordinates). `contacts` lists the robot's contacts.
+    pub fn equilibrium(
+        &mut self,
+        robot: usize,
+        contacts: &[usize],
+        weight: Vector3<f64>,
+        unit: f64,
+    ) -> Result<Feature, PostureError> {
+        let world = self.world();
+        let ctx = self.context().clone();
+        let com = self.com(robot)?;
+        let mut force = ctx.coordinate(weight);
+        let mut moment: Option<Coordinate> = None;
+        for &ci in contacts {
+            let (forces, couple) = self.point_forces(ci)?;
+            for pf in forces {
+                let m = (&pf.point - &com).cross(&pf.force).coords_in(&world);
+                force = &force + &pf.force.coords_in(&world);
+                moment = Some(match moment {
+                    None => m,
+                    Some(x) => &x + &m,
+                });
+            }
+            if let Some(c) = couple {
+                let c = c.coords_in(&world);
+                moment = Some(match moment {
+                    None => c,
+                    Some(x) => &x + &c,
+                });
+            }
+        }
+        let moment = moment.unwrap_or_else(|| ctx.coordinate(Vector3::zeros()));
+        let k = 1.0 / unit;
+        let rows: [&dyn VectorLike; 2] = [&(&force * k), &(&moment * k)];
+        let expr = ctx
+            .stack(&rows)
+            .map_err(|e| invalid("equilibrium", e.to_string()))?;
+        Ok(Feature {
+            expr,
+            lower: vec![0.0; 6],
+            upper: vec![0.0; 6],
+        })
+    }
+}

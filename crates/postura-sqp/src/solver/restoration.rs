@@ -270,7 +270,7 @@ impl SqpSolver {
 
     /// The restoration Hessian: one "cost" term over every variable (φ) and the
     /// constraint terms, with the restoration update settings.
-    fn make_restoration_hessian(&self, problem: &Problem) -> QuasiNewton {
+    pub(super) fn make_restoration_hessian(&self, problem: &Problem) -> QuasiNewton {
         let set = &self.settings;
         let man = problem.manifold();
         let all: Vec<usize> = (0..man.len()).collect();

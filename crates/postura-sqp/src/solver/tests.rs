@@ -294,3 +294,136 @@ fn short_restoration_steps_at_a_binding_radius_do_not_stop_the_phase() {
     );
     assert!(r.restoration_iterations > 0);
 }
+
+/// Issue 17.2: a second-order correction in restoration is accepted or rejected on the
+/// phase's own measures (φ, v_F). From x = 0 on the half-plane x0 ≥ 5 (relaxed), the
+/// corrected step reaches φ = 4 with no kept row violated; the restoration filter holds
+/// (3, 0.5), which the pair (4, 0) passes (less violation) and (4, total violation 4)
+/// does not.
+#[test]
+fn restoration_soc_is_accepted_on_phi_and_the_kept_violation() {
+    let mut p = far_half_plane();
+    let mut solver = SqpSolver::new(SqpSettings::default());
+    solver.ws.prepare(&p);
+    evaluate_at(&mut solver, &mut p, &[0.0, 0.0], false);
+    let sets = RestorationSets {
+        lower: vec![0],
+        upper: vec![],
+    };
+    solver.current_sets = Some(sets.clone());
+    let hess = solver.make_restoration_hessian(&p);
+    let mut stats = SolveStats::default();
+    let req = QpRequest {
+        kind: QpKind::Restoration,
+        rho: 1.0,
+        sets: Some(&sets),
+        soc_shift: None,
+    };
+    assert_eq!(
+        solver.assemble_and_solve(&p, &hess, req, &mut stats),
+        QpOutcome::Optimal
+    );
+    solver.restoration_multipliers();
+    assert!((solver.ws.z[0] - 1.0).abs() < 1e-9, "z = {:?}", solver.ws.z);
+    assert!(solver
+        .evaluate_trial(&mut p, false, &mut stats, false)
+        .is_some());
+    let current = restoration::restoration_pair(&solver.ws.c, &p, &sets);
+    assert_eq!(current, (5.0, 0.0));
+    let mut filter = Filter::new(SqpSettings::default().filter_margin, INF);
+    filter.add(3.0, 0.5);
+    let ctx = SocContext {
+        kind: QpKind::Restoration,
+        rho: 1.0,
+        filter: &filter,
+        current,
+        individual: false,
+    };
+    let soc = solver
+        .try_soc(&mut p, &hess, &ctx, &mut stats)
+        .expect("the corrected QP is solved")
+        .expect("the corrected trial is accepted on (φ, v_F)");
+    assert!(
+        (soc.pair.0 - 4.0).abs() < 1e-9 && soc.pair.1 == 0.0,
+        "{:?}",
+        soc.pair
+    );
+    // The total violation at the corrected trial is φ's row's: 4.
+    let total = termination::violation(&solver.ws.c_trial, p.lower(), p.upper());
+    assert!((total - 4.0).abs() < 1e-9, "{total}");
+    assert!(!filter.accepts(soc.pair.0, total));
+}
+
+/// Issue 17.1, individual restoration Hessian: after one update on quadratic rows, the
+/// assembled approximation maps s to ∇²(φ + λ_Fᵀc) s plus the proximal floor. φ's
+/// curvature comes from its own term only; the relaxed row, whose QP multiplier is 0,
+/// adds nothing (with the −1 of (20) in λ it added ∇²φ s a second time).
+#[test]
+fn individual_restoration_hessian_counts_phi_once() {
+    let mut b = ProblemBuilder::new();
+    let x = b.add_variable("x", make::real(2), &[0.5, 0.3]).unwrap();
+    let zero = vec![vec![0.0; 2]; 2];
+    b.add_cost(quad("cost", zero, vec![1.0, 0.0]), &[x])
+        .unwrap();
+    // c0 = −(x0² + x1²) ≥ −0.25 (relaxed: I_l, φ = x0² + x1² − 0.25), c1 = x0² + x1² ≤ 10
+    // (kept, multiplier 0.7).
+    let a0 = vec![vec![-2.0, 0.0], vec![0.0, -2.0]];
+    let a1 = vec![vec![2.0, 0.0], vec![0.0, 2.0]];
+    b.add_constraint(
+        quad("cap", a0.clone(), vec![0.0; 2]),
+        &[x],
+        &[-0.25],
+        &[INF],
+    )
+    .unwrap();
+    b.add_constraint(
+        quad("disc", a1.clone(), vec![0.0; 2]),
+        &[x],
+        &[-INF],
+        &[10.0],
+    )
+    .unwrap();
+    let mut p = b.build().unwrap();
+    let settings = SqpSettings {
+        restoration_hessian_mode: HessianMode::Individual,
+        ..SqpSettings::default()
+    };
+    let mut solver = SqpSolver::new(settings);
+    solver.ws.prepare(&p);
+    let mut hess = solver.make_restoration_hessian(&p);
+    // The floor: a fresh approximation assembled with λ = 0 is (1 + 1e-3) diag₀.
+    let n = 2;
+    let mut fresh = DMatrix::zeros(n, n);
+    hess.assemble(&[0.0, 0.0], &mut fresh);
+    let (x0, x1) = ([0.5, 0.3], [0.7, 0.1]);
+    let s = [x1[0] - x0[0], x1[1] - x0[1]];
+    evaluate_at(&mut solver, &mut p, &x0, false);
+    evaluate_at(&mut solver, &mut p, &x1, true);
+    solver.ws.z.copy_from_slice(&s);
+    let sets = RestorationSets {
+        lower: vec![0],
+        upper: vec![],
+    };
+    solver.ws.lambda_qp.copy_from_slice(&[0.0, 0.7]);
+    solver.restoration_multipliers();
+    solver.restoration_gradient(&p, &sets, false);
+    solver.restoration_gradient(&p, &sets, true);
+    let kind = TrialKind {
+        soc: false,
+        restoration: true,
+    };
+    let mut stats = SolveStats::default();
+    solver.accept_trial(&mut p, &mut hess, kind, &mut stats, None);
+    assert_eq!(solver.ws.x, x1.to_vec());
+    let mut h = DMatrix::zeros(n, n);
+    hess.assemble(&solver.ws.lambda_rest, &mut h);
+    for i in 0..n {
+        let floor = 1e-3 / (1.0 + 1e-3) * fresh[(i, i)] * s[i];
+        let exact: f64 = (0..n).map(|k| (-a0[i][k] + 0.7 * a1[i][k]) * s[k]).sum();
+        let hs: f64 = (0..n).map(|k| h[(i, k)] * s[k]).sum();
+        assert!(
+            (hs - exact - floor).abs() < 1e-10,
+            "(H s)[{i}] = {hs}, exact {exact} + floor {floor}"
+        );
+    }
+}

@@ -419,7 +419,7 @@ impl SqpSolver {
         prev_rejected: bool,
     ) -> (bool, bool) {
         let predicted = self.predicted_reduction();
-        let hit_tr = self.step_hits_trust_region(st.rho);
+        let hit_tr = self.step_hits_trust_region(st.rho, QpKind::Main);
         let Some(trial) = self.evaluate_trial(problem, st.individual, &mut st.stats, false) else {
             st.nan_seen = problem_name_of_nan(problem, &self.ws.c_trial);
             return (false, false);

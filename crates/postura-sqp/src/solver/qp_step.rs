@@ -238,18 +238,38 @@ impl SqpSolver {
         (0.5 * rho.min(size)).max(self.settings.rho_min)
     }
 
-    /// Whether the trust radius limits the step in `ws.z`: some coordinate within a
-    /// relative 1e-6 of ±ρ z_t (the QP meets a bound to a few ulps of its O(1) data,
-    /// which for a tiny radius is far from the radius' own rounding).
-    pub(super) fn radius_binds(&self, rho: f64) -> bool {
-        let ws = &self.ws;
-        (0..ws.n).any(|j| ws.z[j].abs() >= (1.0 - 1e-6) * rho * ws.typical[j])
+    /// Whether the trust radius limits the step in `ws.z` of the last QP of `kind`
+    /// (restoration step-size test): [`Self::radius_active`] with a relative 1e-6.
+    pub(super) fn radius_binds(&self, rho: f64, kind: QpKind) -> bool {
+        self.radius_active(rho, kind, 1e-6)
     }
 
-    /// Whether the step in `ws.z` reaches the trust region's boundary in some coordinate.
-    pub(super) fn step_hits_trust_region(&self, rho: f64) -> bool {
+    /// Whether the step in `ws.z` of the last QP of `kind` reaches the trust region's
+    /// boundary (radius growth): [`Self::radius_active`] with a relative 1e-9.
+    pub(super) fn step_hits_trust_region(&self, rho: f64, kind: QpKind) -> bool {
+        self.radius_active(rho, kind, 1e-9)
+    }
+
+    /// Whether the trust region ±ρ z_t limits the step in `ws.z`: some coordinate is
+    /// within a relative `rel` of ±ρ z_t, or the QP's active set holds a bound of its box
+    /// that is the radius' own (not the validity box's or a simple bound's). The active
+    /// set decides at tiny radii: the QP meets a bound only to a few ulps of its O(1)
+    /// data, which at ρ = 1e-14 is a relative 1e-3 of the radius.
+    fn radius_active(&self, rho: f64, kind: QpKind, rel: f64) -> bool {
         let ws = &self.ws;
-        (0..ws.n).any(|j| ws.z[j].abs() >= (1.0 - 1e-9) * rho * ws.typical[j])
+        let active = match kind {
+            QpKind::Main => ws.active.as_ref(),
+            QpKind::Restoration => ws.active_rest.as_ref(),
+        };
+        (0..ws.n).any(|j| {
+            let t = rho * ws.typical[j];
+            let at_radius = match active.and_then(|a| a.bounds.get(j)) {
+                Some(ActiveBound::Upper) => ws.zu[j] == t,
+                Some(ActiveBound::Lower) => ws.zl[j] == -t,
+                _ => false,
+            };
+            at_radius || ws.z[j].abs() >= (1.0 - rel) * t
+        })
     }
 }
 

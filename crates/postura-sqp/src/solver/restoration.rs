@@ -87,8 +87,10 @@ impl SqpSolver {
             // φ cannot decrease any more while the kept rows hold (z = 0 feasible for the
             // restoration QP, so its optimal model decrease is ≥ 0).
             let stalled = current.1 <= tau_x && predicted <= 1e-14 * (1.0 + current.0.abs());
-            // A short step is a stationary point of φ only when the radius does not bind.
-            if (step <= tau_x && !self.radius_binds(st.rho)) || stalled {
+            // A short step, or a vanishing model decrease, is a stationary point of φ only
+            // when the radius does not bind: a step cut by the radius is short (and its
+            // decrease small) because the radius is, and a larger one would decrease φ more.
+            if (step <= tau_x || stalled) && !self.radius_binds(st.rho, QpKind::Restoration) {
                 // A stationary point of the violation with the QP still infeasible.
                 st.record(
                     Phase::Restoration,
@@ -100,7 +102,7 @@ impl SqpSolver {
                 );
                 return Err(Status::RestorationFailure);
             }
-            let hit_tr = self.step_hits_trust_region(st.rho);
+            let hit_tr = self.step_hits_trust_region(st.rho, QpKind::Restoration);
             let (accepted, used_soc) =
                 self.restoration_trial(problem, st, &mut ph, current, predicted)?;
             let phase = if used_soc {

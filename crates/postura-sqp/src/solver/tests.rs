@@ -295,6 +295,31 @@ fn short_restoration_steps_at_a_binding_radius_do_not_stop_the_phase() {
     assert!(r.restoration_iterations > 0);
 }
 
+/// Issue 17.6: at a radius so small that the model decrease of the restoration step is
+/// below the "stalled" threshold, the step is still cut by the radius: the phase goes on
+/// (the radius doubles at each accepted step) and the solve converges.
+#[test]
+fn vanishing_model_decrease_at_a_binding_radius_does_not_stop_the_phase() {
+    let mut p = far_half_plane();
+    let settings = SqpSettings {
+        rho_initial: 1e-14,
+        rho_min: 1e-16,
+        ..SqpSettings::default()
+    };
+    let r = SqpSolver::new(settings).solve(&mut p);
+    assert_eq!(r.status, Status::Converged, "{}", r.message);
+    assert!(
+        (r.x[0] - 5.0).abs() < 1e-6 && r.x[1].abs() < 1e-6,
+        "{:?}",
+        r.x
+    );
+    assert!(
+        r.restoration_iterations > 40,
+        "{}",
+        r.restoration_iterations
+    );
+}
+
 /// Issue 17.2: a second-order correction in restoration is accepted or rejected on the
 /// phase's own measures (φ, v_F). From x = 0 on the half-plane x0 ≥ 5 (relaxed), the
 /// corrected step reaches φ = 4 with no kept row violated; the restoration filter holds

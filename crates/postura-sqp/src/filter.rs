@@ -49,17 +49,6 @@ impl Filter {
         self.entries.retain(|&(fi, vi)| !(f <= fi && v <= vi));
         self.entries.push((f, v));
     }
-    /// Adds (f, v) and removes every entry that would refuse it ("forcing" the filter
-    /// after restoration, Sec. III-C).
-    pub fn force(&mut self, f: f64, v: f64) {
-        let margin = self.margin;
-        self.entries
-            .retain(|&(fi, vi)| (v <= (1.0 - margin) * vi && v < vi) || f < fi - margin * v);
-        self.add(f, v);
-        if v > self.max_violation {
-            self.max_violation = v;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -67,7 +56,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn dominance_and_forcing() {
+    fn dominance_and_acceptance() {
         let mut f = Filter::new(1e-5, 10.0);
         assert!(f.accepts(1.0, 1.0));
         f.add(1.0, 1.0);
@@ -78,9 +67,9 @@ mod tests {
         assert!(!f.accepts(0.0, 11.0), "above the ceiling");
         f.add(0.5, 0.5);
         assert_eq!(f.entries().len(), 1, "(1,1) is dominated by (0.5,0.5)");
-        f.force(3.0, 3.0);
-        assert!(f.entries().contains(&(3.0, 3.0)));
-        assert!(!f.entries().contains(&(0.5, 0.5)));
+        // The current pair counts as an entry for the trial.
+        assert!(f.accepts(0.4, 0.6));
+        assert!(!f.accepts_with(0.4, 0.6, (0.3, 0.6)));
         // Feasible entries demand a strict decrease of the cost.
         let mut g = Filter::new(1e-5, 10.0);
         g.add(1.0, 0.0);

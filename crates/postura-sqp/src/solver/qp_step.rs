@@ -2,7 +2,7 @@
 //! iterate: trust region ∩ validity box ∩ simple bounds, shifted row bounds, row
 //! screening, the Jacobian copy, the regularized Hessian and the warm starts.
 
-use super::restoration::RestorationSets;
+use super::restoration::{add_phi_gradient, RestorationSets};
 use super::workspace::Workspace;
 use super::SqpSolver;
 use crate::bunch_kaufman::regularized_factor;
@@ -304,24 +304,14 @@ fn row_bounds_and_gradient(ws: &mut Workspace, problem: &Problem, req: QpRequest
         QpKind::Main => ws.g_qp.copy_from_slice(&ws.g),
         QpKind::Restoration => {
             let sets = req.sets.expect("restoration QP needs its sets");
-            ws.g_qp.fill(0.0);
-            // Over the columns of each row's term only (the others are zero).
             for &i in &sets.lower {
                 ws.row_l[i] = f64::NEG_INFINITY;
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        ws.g_qp[j] -= ws.jac[(i, j)];
-                    }
-                }
             }
             for &i in &sets.upper {
                 ws.row_u[i] = f64::INFINITY;
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        ws.g_qp[j] += ws.jac[(i, j)];
-                    }
-                }
             }
+            ws.g_qp.fill(0.0);
+            add_phi_gradient(problem, &ws.row_term, &ws.jac, sets, &mut ws.g_qp);
         }
     }
 }

@@ -11,6 +11,7 @@ use crate::filter::Filter;
 use crate::hessian::{QuasiNewton, QuasiNewtonConfig, TermStructure};
 use crate::problem::Problem;
 use crate::result::{Phase, Status};
+use nalgebra::DMatrix;
 use postura_qp::QpStatus;
 
 /// Which rows of the restoration problem (20)–(21) are relaxed.
@@ -300,7 +301,8 @@ impl SqpSolver {
         )
     }
 
-    /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`).
+    /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`): the cost part
+    /// of the restoration Lagrangian φ + λ_Fᵀc (see [`add_phi_gradient`]).
     pub(super) fn restoration_gradient(
         &mut self,
         problem: &Problem,
@@ -314,16 +316,7 @@ impl SqpSolver {
             (&ws.jac, &mut ws.grad_phi)
         };
         out.fill(0.0);
-        // Over the columns of each row's term only (the others are zero).
-        for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
-            for &i in rows {
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        out[(j, 0)] += sign * jac[(i, j)];
-                    }
-                }
-            }
-        }
+        add_phi_gradient(problem, &ws.row_term, jac, sets, out.as_mut_slice());
     }
 
     /// The cost at x: the cost terms were last evaluated at the accepted trial point.
@@ -336,6 +329,28 @@ impl SqpSolver {
 /// filter, at constraint values c.
 pub(super) fn restoration_pair(c: &[f64], problem: &Problem, sets: &RestorationSets) -> (f64, f64) {
     (phi(c, problem, sets), rest_violation(c, problem, sets))
+}
+
+/// Adds ∇φ of (20), −∇c_i on I_l and +∇c_i on I_u, from the Jacobian `jac` to `out`, over
+/// the columns of each row's term only (the others are zero). The one definition of ∇φ:
+/// the restoration QP's gradient and the cost part of the restoration Lagrangian
+/// φ + λ_Fᵀc (whose λ_F are the QP's multipliers alone) both come from it.
+pub(super) fn add_phi_gradient(
+    problem: &Problem,
+    row_term: &[usize],
+    jac: &DMatrix<f64>,
+    sets: &RestorationSets,
+    out: &mut [f64],
+) {
+    for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
+        for &i in rows {
+            for cols in &problem.constraints[row_term[i]].tangent_ranges {
+                for j in cols.clone() {
+                    out[j] += sign * jac[(i, j)];
+                }
+            }
+        }
+    }
 }
 
 /// Restoration objective φ of (20).

@@ -468,8 +468,19 @@ impl PostureSolution {
                 list.join(", ")
             );
         }
-        if !self.status.is_converged() {
+        // The message also explains a converged status that is not certified (multipliers
+        // so large that (16) holds only through its scaling), with the unscaled residuals.
+        if !self.status.is_certified() {
             let _ = writeln!(s, "  {}", self.message);
+        }
+        if self.status == Status::ConvergedLargeMultipliers {
+            let _ = writeln!(
+                s,
+                "  unscaled residuals: stationarity {:.2e}, complementarity {:.2e}, max multiplier {:.2e}",
+                self.kkt.stationarity, self.kkt.complementarity, self.kkt.max_multiplier
+            );
+        }
+        if !self.status.is_converged() {
             if let Some(w) = &self.worst_constraint {
                 let _ = writeln!(s, "  most violated constraint: {w}");
             }

@@ -85,8 +85,11 @@ impl SqpSolver {
             let step = inf_norm(&self.ws.z);
             let predicted = self.predicted_reduction();
             let tau_x = self.settings.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
-            // φ cannot decrease any more while the kept rows hold (z = 0 feasible for the
-            // restoration QP, so its optimal model decrease is ≥ 0).
+            // φ cannot decrease any more while the kept rows hold: the kept rows are met to
+            // τ_x and the QP's model predicts no decrease. When they hold exactly, z = 0 is
+            // feasible for the restoration QP and its model decrease is ≥ 0; with v_F ≤ τ_x
+            // but not 0, restoring their linearization may cost φ a little, and the
+            // decrease is slightly negative (about −1e-10 at the G1 benchmark's stalls).
             let stalled = current.1 <= tau_x && predicted <= 1e-14 * (1.0 + current.0.abs());
             // A short step, or a vanishing model decrease, is a stationary point of φ only
             // when the radius does not bind: a step cut by the radius is short (and its

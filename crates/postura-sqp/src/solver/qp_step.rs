@@ -2,7 +2,7 @@
 //! iterate: trust region ∩ validity box ∩ simple bounds, shifted row bounds, row
 //! screening, the Jacobian copy, the regularized Hessian and the warm starts.
 
-use super::restoration::RestorationSets;
+use super::restoration::{add_phi_gradient, RestorationSets};
 use super::workspace::Workspace;
 use super::SqpSolver;
 use crate::bunch_kaufman::regularized_factor;
@@ -238,18 +238,38 @@ impl SqpSolver {
         (0.5 * rho.min(size)).max(self.settings.rho_min)
     }
 
-    /// Whether the trust radius limits the step in `ws.z`: some coordinate within a
-    /// relative 1e-6 of ±ρ z_t (the QP meets a bound to a few ulps of its O(1) data,
-    /// which for a tiny radius is far from the radius' own rounding).
-    pub(super) fn radius_binds(&self, rho: f64) -> bool {
-        let ws = &self.ws;
-        (0..ws.n).any(|j| ws.z[j].abs() >= (1.0 - 1e-6) * rho * ws.typical[j])
+    /// Whether the trust radius limits the step in `ws.z` of the last QP of `kind`
+    /// (restoration step-size test): [`Self::radius_active`] with a relative 1e-6.
+    pub(super) fn radius_binds(&self, rho: f64, kind: QpKind) -> bool {
+        self.radius_active(rho, kind, 1e-6)
     }
 
-    /// Whether the step in `ws.z` reaches the trust region's boundary in some coordinate.
-    pub(super) fn step_hits_trust_region(&self, rho: f64) -> bool {
+    /// Whether the step in `ws.z` of the last QP of `kind` reaches the trust region's
+    /// boundary (radius growth): [`Self::radius_active`] with a relative 1e-9.
+    pub(super) fn step_hits_trust_region(&self, rho: f64, kind: QpKind) -> bool {
+        self.radius_active(rho, kind, 1e-9)
+    }
+
+    /// Whether the trust region ±ρ z_t limits the step in `ws.z`: some coordinate is
+    /// within a relative `rel` of ±ρ z_t, or the QP's active set holds a bound of its box
+    /// that is the radius' own (not the validity box's or a simple bound's). The active
+    /// set decides at tiny radii: the QP meets a bound only to a few ulps of its O(1)
+    /// data, which at ρ = 1e-14 is a relative 1e-3 of the radius.
+    fn radius_active(&self, rho: f64, kind: QpKind, rel: f64) -> bool {
         let ws = &self.ws;
-        (0..ws.n).any(|j| ws.z[j].abs() >= (1.0 - 1e-9) * rho * ws.typical[j])
+        let active = match kind {
+            QpKind::Main => ws.active.as_ref(),
+            QpKind::Restoration => ws.active_rest.as_ref(),
+        };
+        (0..ws.n).any(|j| {
+            let t = rho * ws.typical[j];
+            let at_radius = match active.and_then(|a| a.bounds.get(j)) {
+                Some(ActiveBound::Upper) => ws.zu[j] == t,
+                Some(ActiveBound::Lower) => ws.zl[j] == -t,
+                _ => false,
+            };
+            at_radius || ws.z[j].abs() >= (1.0 - rel) * t
+        })
     }
 }
 
@@ -284,24 +304,14 @@ fn row_bounds_and_gradient(ws: &mut Workspace, problem: &Problem, req: QpRequest
         QpKind::Main => ws.g_qp.copy_from_slice(&ws.g),
         QpKind::Restoration => {
             let sets = req.sets.expect("restoration QP needs its sets");
-            ws.g_qp.fill(0.0);
-            // Over the columns of each row's term only (the others are zero).
             for &i in &sets.lower {
                 ws.row_l[i] = f64::NEG_INFINITY;
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        ws.g_qp[j] -= ws.jac[(i, j)];
-                    }
-                }
             }
             for &i in &sets.upper {
                 ws.row_u[i] = f64::INFINITY;
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        ws.g_qp[j] += ws.jac[(i, j)];
-                    }
-                }
             }
+            ws.g_qp.fill(0.0);
+            add_phi_gradient(problem, &ws.row_term, &ws.jac, sets, &mut ws.g_qp);
         }
     }
 }

@@ -11,6 +11,7 @@ use crate::filter::Filter;
 use crate::hessian::{QuasiNewton, QuasiNewtonConfig, TermStructure};
 use crate::problem::Problem;
 use crate::result::{Phase, Status};
+use nalgebra::DMatrix;
 use postura_qp::QpStatus;
 
 /// Which rows of the restoration problem (20)–(21) are relaxed.
@@ -84,11 +85,16 @@ impl SqpSolver {
             let step = inf_norm(&self.ws.z);
             let predicted = self.predicted_reduction();
             let tau_x = self.settings.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
-            // φ cannot decrease any more while the kept rows hold (z = 0 feasible for the
-            // restoration QP, so its optimal model decrease is ≥ 0).
+            // φ cannot decrease any more while the kept rows hold: the kept rows are met to
+            // τ_x and the QP's model predicts no decrease. When they hold exactly, z = 0 is
+            // feasible for the restoration QP and its model decrease is ≥ 0; with v_F ≤ τ_x
+            // but not 0, restoring their linearization may cost φ a little, and the
+            // decrease is slightly negative (about −1e-10 at the G1 benchmark's stalls).
             let stalled = current.1 <= tau_x && predicted <= 1e-14 * (1.0 + current.0.abs());
-            // A short step is a stationary point of φ only when the radius does not bind.
-            if (step <= tau_x && !self.radius_binds(st.rho)) || stalled {
+            // A short step, or a vanishing model decrease, is a stationary point of φ only
+            // when the radius does not bind: a step cut by the radius is short (and its
+            // decrease small) because the radius is, and a larger one would decrease φ more.
+            if (step <= tau_x || stalled) && !self.radius_binds(st.rho, QpKind::Restoration) {
                 // A stationary point of the violation with the QP still infeasible.
                 st.record(
                     Phase::Restoration,
@@ -100,7 +106,7 @@ impl SqpSolver {
                 );
                 return Err(Status::RestorationFailure);
             }
-            let hit_tr = self.step_hits_trust_region(st.rho);
+            let hit_tr = self.step_hits_trust_region(st.rho, QpKind::Restoration);
             let (accepted, used_soc) =
                 self.restoration_trial(problem, st, &mut ph, current, predicted)?;
             let phase = if used_soc {
@@ -270,7 +276,7 @@ impl SqpSolver {
 
     /// The restoration Hessian: one "cost" term over every variable (φ) and the
     /// constraint terms, with the restoration update settings.
-    fn make_restoration_hessian(&self, problem: &Problem) -> QuasiNewton {
+    pub(super) fn make_restoration_hessian(&self, problem: &Problem) -> QuasiNewton {
         let set = &self.settings;
         let man = problem.manifold();
         let all: Vec<usize> = (0..man.len()).collect();
@@ -298,7 +304,8 @@ impl SqpSolver {
         )
     }
 
-    /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`).
+    /// ∇φ at x (or at the trial point) into `grad_phi` (`grad_phi_trial`): the cost part
+    /// of the restoration Lagrangian φ + λ_Fᵀc (see [`add_phi_gradient`]).
     pub(super) fn restoration_gradient(
         &mut self,
         problem: &Problem,
@@ -312,16 +319,7 @@ impl SqpSolver {
             (&ws.jac, &mut ws.grad_phi)
         };
         out.fill(0.0);
-        // Over the columns of each row's term only (the others are zero).
-        for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
-            for &i in rows {
-                for cols in &problem.constraints[ws.row_term[i]].tangent_ranges {
-                    for j in cols.clone() {
-                        out[(j, 0)] += sign * jac[(i, j)];
-                    }
-                }
-            }
-        }
+        add_phi_gradient(problem, &ws.row_term, jac, sets, out.as_mut_slice());
     }
 
     /// The cost at x: the cost terms were last evaluated at the accepted trial point.
@@ -334,6 +332,28 @@ impl SqpSolver {
 /// filter, at constraint values c.
 pub(super) fn restoration_pair(c: &[f64], problem: &Problem, sets: &RestorationSets) -> (f64, f64) {
     (phi(c, problem, sets), rest_violation(c, problem, sets))
+}
+
+/// Adds ∇φ of (20), −∇c_i on I_l and +∇c_i on I_u, from the Jacobian `jac` to `out`, over
+/// the columns of each row's term only (the others are zero). The one definition of ∇φ:
+/// the restoration QP's gradient and the cost part of the restoration Lagrangian
+/// φ + λ_Fᵀc (whose λ_F are the QP's multipliers alone) both come from it.
+pub(super) fn add_phi_gradient(
+    problem: &Problem,
+    row_term: &[usize],
+    jac: &DMatrix<f64>,
+    sets: &RestorationSets,
+    out: &mut [f64],
+) {
+    for (rows, sign) in [(&sets.lower, -1.0), (&sets.upper, 1.0)] {
+        for &i in rows {
+            for cols in &problem.constraints[row_term[i]].tangent_ranges {
+                for j in cols.clone() {
+                    out[j] += sign * jac[(i, j)];
+                }
+            }
+        }
+    }
 }
 
 /// Restoration objective φ of (20).

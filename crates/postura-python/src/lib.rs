@@ -42,5 +42,6 @@ fn postura_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(solve::solve, m)?)?;
     m.add_function(wrap_pyfunction!(solve::solve_many, m)?)?;
     m.add_function(wrap_pyfunction!(solve::rust_solve_times, m)?)?;
+    m.add_function(wrap_pyfunction!(robot::read_mesh, m)?)?;
     Ok(())
 }

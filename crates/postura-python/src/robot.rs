@@ -5,9 +5,12 @@ use crate::error;
 use nalgebra::Vector3;
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
-use postura_robot::{load_robot, Data, ExternalWrench, JointKind, Model, RootKind};
+use postura_robot::{
+    load_robot, read_mesh_file, CollisionModel, CollisionOptions, ConvexShape, Data,
+    ExternalWrench, GeometrySpec, JointKind, Model, RootKind, ShapeKind,
+};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::{PyDict, PyList, PyTuple};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -456,6 +459,108 @@ impl Robot {
         Ok(PyArray1::from_vec(py, q))
     }
 
+    /// The links' geometry as the robot file gives it, for pictures: a list of dicts, one
+    /// per element, with the `link` name, the element's placement in the link frame
+    /// (`translation`, 3×3 `rotation`) and its `type` with parameters: `box`
+    /// (`half_extents`), `cylinder` and `capsule` (`radius`, `length`, along z), `sphere`
+    /// (`radius`), `mesh` (`uri` as written, per-axis `scale`, and `path`: the file found
+    /// for it, or None with the reason in `error`). `source` is `"visual"` (URDF
+    /// `<visual>`, MJCF geoms that do not collide) or `"collision"`.
+    #[pyo3(signature = (source="visual"))]
+    fn geometry<'py>(&self, py: Python<'py>, source: &str) -> PyResult<Bound<'py, PyList>> {
+        let visual = match source {
+            "visual" => true,
+            "collision" => false,
+            other => {
+                return Err(error(format!(
+                    "source: expected \"visual\" or \"collision\", got {other:?}"
+                )))
+            }
+        };
+        let out = PyList::empty(py);
+        for l in self.model.links() {
+            let elements = if visual { &l.visuals } else { &l.collisions };
+            for e in elements {
+                let d = PyDict::new(py);
+                d.set_item("link", &l.name)?;
+                d.set_item(
+                    "translation",
+                    PyArray1::from_slice(py, e.translation.as_slice()),
+                )?;
+                d.set_item("rotation", matrix3(py, &e.rotation))?;
+                match &e.geometry {
+                    GeometrySpec::Box { half_extents } => {
+                        d.set_item("type", "box")?;
+                        d.set_item(
+                            "half_extents",
+                            PyArray1::from_slice(py, half_extents.as_slice()),
+                        )?;
+                    }
+                    GeometrySpec::Cylinder { radius, length } => {
+                        d.set_item("type", "cylinder")?;
+                        d.set_item("radius", radius)?;
+                        d.set_item("length", length)?;
+                    }
+                    GeometrySpec::Capsule { radius, length } => {
+                        d.set_item("type", "capsule")?;
+                        d.set_item("radius", radius)?;
+                        d.set_item("length", length)?;
+                    }
+                    GeometrySpec::Sphere { radius } => {
+                        d.set_item("type", "sphere")?;
+                        d.set_item("radius", radius)?;
+                    }
+                    GeometrySpec::Mesh { uri, scale } => {
+                        d.set_item("type", "mesh")?;
+                        d.set_item("uri", uri)?;
+                        d.set_item("scale", PyArray1::from_slice(py, scale.as_slice()))?;
+                        match self.model.resolve_mesh(&l.name, uri) {
+                            Ok(p) => {
+                                d.set_item("path", p.to_string_lossy().into_owned())?;
+                            }
+                            Err(err) => {
+                                d.set_item("path", py.None())?;
+                                d.set_item("error", err.to_string())?;
+                            }
+                        }
+                    }
+                }
+                out.append(d)?;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The collision shapes the solver keeps apart (one sphere or capsule fitted around
+    /// each link's collision geometry; links whose meshes cannot be read are left out):
+    /// a list of dicts `{"link", "a", "b", "radius"}`, the segment [a, b] in the link frame
+    /// swept by a ball of radius `radius` (a sphere has a = b).
+    fn collision_capsules<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let cm = CollisionModel::build(
+            &self.model,
+            CollisionOptions {
+                kind: ShapeKind::Capsules,
+                skip_unusable_meshes: true,
+            },
+        )
+        .map_err(error)?;
+        let out = PyList::empty(py);
+        for s in cm.shapes() {
+            let (a, b, radius) = match &s.shape {
+                ConvexShape::Capsule { a, b, radius } => (*a, *b, *radius),
+                ConvexShape::Sphere { center, radius } => (*center, *center, *radius),
+                _ => continue,
+            };
+            let d = PyDict::new(py);
+            d.set_item("link", &self.model.links()[s.link].name)?;
+            d.set_item("a", PyArray1::from_slice(py, a.as_slice()))?;
+            d.set_item("b", PyArray1::from_slice(py, b.as_slice()))?;
+            d.set_item("radius", radius)?;
+            out.append(d)?;
+        }
+        Ok(out)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Robot({:?}: {} joints, {} links, {:.2} kg, {})",
@@ -529,4 +634,42 @@ impl Robot {
         )
         .map_err(|e| error(format!("wrenches[{i}]: {e}")))
     }
+}
+
+/// A 3×3 numpy matrix.
+fn matrix3<'py>(py: Python<'py>, r: &nalgebra::Matrix3<f64>) -> Bound<'py, numpy::PyArray2<f64>> {
+    let mut m = Array2::<f64>::zeros((3, 3));
+    for a in 0..3 {
+        for b in 0..3 {
+            m[(a, b)] = r[(a, b)];
+        }
+    }
+    m.into_pyarray(py)
+}
+
+/// Reads a mesh file with the library's reader (STL, COLLADA, OBJ: the one that builds
+/// collision shapes; metres, z up): `(vertices, triangles)`, numpy arrays of shapes
+/// (n, 3) (float) and (m, 3) (vertex indices).
+#[pyfunction]
+pub fn read_mesh<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+) -> PyResult<(
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray2<u32>>,
+)> {
+    let m = read_mesh_file(&path).map_err(|e| error(format!("{}: {e}", path.display())))?;
+    let mut v = Array2::<f64>::zeros((m.vertices.len(), 3));
+    for (i, p) in m.vertices.iter().enumerate() {
+        for a in 0..3 {
+            v[(i, a)] = p[a];
+        }
+    }
+    let mut t = Array2::<u32>::zeros((m.triangles.len(), 3));
+    for (i, tri) in m.triangles.iter().enumerate() {
+        for a in 0..3 {
+            t[(i, a)] = tri[a];
+        }
+    }
+    Ok((v.into_pyarray(py), t.into_pyarray(py)))
 }

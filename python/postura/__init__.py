@@ -16,6 +16,7 @@ from ._postura import (  # noqa: F401
     Scenario,
     Solution,
     __version__,
+    read_mesh,
     solve,
     solve_many,
 )
@@ -28,5 +29,16 @@ __all__ = [
     "Solution",
     "solve",
     "solve_many",
+    "read_mesh",
+    "view",
     "__version__",
 ]
+
+
+def view(result, port=8080, host="127.0.0.1", robots=None, shapes="visual", block=True):
+    """Shows a posture result in the browser (the extra ``postura[viewer]``: viser and
+    trimesh): ``result`` is a ``postura.Solution``, a dict of the result JSON or the path
+    of a result JSON; see ``postura.view.view`` and docs/python.md, "Viewer"."""
+    from .view import view as _view
+
+    return _view(result, port=port, host=host, robots=robots, shapes=shapes, block=block)

@@ -62,7 +62,7 @@ else
 fi
 
 # The Python package (python/tests, docs/python.md): a cached virtual environment with
-# maturin, pytest, numpy, Pinocchio (`pin`) and Ray; the package built from this
+# maturin, pytest, numpy, Pinocchio (`pin`) and Ray (and the viewer's packages below); the package built from this
 # repository in the debug profile (it reuses the workspace build above) and its tests.
 # Skipped with a notice when Python or the package index is unavailable.
 python_venv="${POSTURA_PY_VENV:-${XDG_CACHE_HOME:-$HOME/.cache}/postura/python-venv}"
@@ -76,6 +76,24 @@ else
       || echo "notice: could not set up the Python test environment (package index unreachable?)"
   fi
   if "$python_venv/bin/python" -c "import maturin, pytest, numpy, pinocchio, ray" 2>/dev/null; then
+    # Optional: the viewer's packages (postura[viewer]: viser, trimesh) and, for its
+    # browser test, playwright's Python package driving Debian's chromium (playwright's
+    # own browser download is not used). python/tests/test_viewer.py skips with a notice
+    # when they are missing.
+    if ! "$python_venv/bin/python" -c "import viser, trimesh, playwright" 2>/dev/null; then
+      timeout 600 "$python_venv/bin/pip" install --quiet --disable-pip-version-check viser trimesh playwright \
+        || echo "notice: could not install viser, trimesh and playwright; the viewer tests will be skipped"
+    fi
+    if [ ! -x /usr/bin/chromium ]; then
+      if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        (export DEBIAN_FRONTEND=noninteractive
+         timeout 900 apt-get install -y -qq chromium >/dev/null 2>&1 \
+           || { timeout 300 apt-get update -qq && timeout 900 apt-get install -y -qq chromium >/dev/null; }) \
+          || echo "notice: could not install chromium; the viewer's browser test will be skipped"
+      else
+        echo "notice: /usr/bin/chromium is missing (apt-get install chromium); the viewer's browser test will be skipped"
+      fi
+    fi
     cargo build -p postura --quiet
     PATH="$python_venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" "$python_venv/bin/pip" install --quiet --disable-pip-version-check \
       --no-build-isolation --no-deps --force-reinstall .

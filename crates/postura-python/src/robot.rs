@@ -647,17 +647,17 @@ fn matrix3<'py>(py: Python<'py>, r: &nalgebra::Matrix3<f64>) -> Bound<'py, numpy
     m.into_pyarray(py)
 }
 
+/// A mesh as numpy arrays: vertices (n × 3) and triangles (m × 3 vertex indices).
+type MeshArrays<'py> = (
+    Bound<'py, numpy::PyArray2<f64>>,
+    Bound<'py, numpy::PyArray2<u32>>,
+);
+
 /// Reads a mesh file with the library's reader (STL, COLLADA, OBJ: the one that builds
 /// collision shapes; metres, z up): `(vertices, triangles)`, numpy arrays of shapes
 /// (n, 3) (float) and (m, 3) (vertex indices).
 #[pyfunction]
-pub fn read_mesh<'py>(
-    py: Python<'py>,
-    path: PathBuf,
-) -> PyResult<(
-    Bound<'py, numpy::PyArray2<f64>>,
-    Bound<'py, numpy::PyArray2<u32>>,
-)> {
+pub fn read_mesh(py: Python<'_>, path: PathBuf) -> PyResult<MeshArrays<'_>> {
     let m = read_mesh_file(&path).map_err(|e| error(format!("{}: {e}", path.display())))?;
     let mut v = Array2::<f64>::zeros((m.vertices.len(), 3));
     for (i, p) in m.vertices.iter().enumerate() {

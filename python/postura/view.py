@@ -391,7 +391,8 @@ class Scene:
             m = trimesh.creation.cylinder(radius=0.01, height=2.0 * float(o["half_length"]), sections=12)
             m.apply_transform(trimesh.transformations.rotation_matrix(math.pi / 2, [0, 1, 0]))
         elif kind == "superellipsoid":
-            m = _superellipsoid(trimesh, _vec(o["radii"], f"{at}.radii"), _vec(o["exponents"], f"{at}.exponents", 2))
+            radii = _vec(o["radii"], f"{at}.radii")
+            m = _superellipsoid(trimesh, radii, _vec(o["exponents"], f"{at}.exponents", 2))
         elif kind == "mesh":
             pts = np.array([_vec(p, f"{at}.vertices[{k}]") for k, p in enumerate(o["vertices"])])
             m = _convex_hull(trimesh, pts)
@@ -471,7 +472,11 @@ def _superellipsoid(trimesh, radii, ex):
         for k in range(32):
             w = 2 * math.pi * k / 32
             row.append(
-                [radii[0] * ce * spow(math.cos(w), 2 / ex[0]), radii[1] * ce * spow(math.sin(w), 2 / ex[0]), radii[2] * se]
+                [
+                    radii[0] * ce * spow(math.cos(w), 2 / ex[0]),
+                    radii[1] * ce * spow(math.sin(w), 2 / ex[0]),
+                    radii[2] * se,
+                ]
             )
         rows.append(row)
     v, f = _grid_mesh(np.array(rows))
@@ -495,19 +500,32 @@ def _cone_mesh(apex, normal, mu, height, around=32):
 
 
 def build_scene(server, result, robots=None, shapes="visual"):
-    """Adds the view of ``result`` (see ``load_result``) to a ``viser.ViserServer``;
-    returns a dict counting the nodes added by kind (``robot_meshes``, ``force_arrows``,
+    """Adds the view of ``result`` (see ``load_result``, or a ``Scene``) to a
+    ``viser.ViserServer``; returns a dict counting the nodes added by kind (``robot_meshes``, ``force_arrows``,
     ``contact_frames``, ``friction_cones``, ``objects``, ``planes``, ``com``,
     ``support_polygon``) and the ``warnings``."""
-    data, result_dir = load_result(result)
-    scene = Scene(data, robots=robots, result_dir=result_dir, shapes=shapes)
+    if isinstance(result, Scene):
+        scene = result
+    else:
+        data, result_dir = load_result(result)
+        scene = Scene(data, robots=robots, result_dir=result_dir, shapes=shapes)
+    data = scene.result
     s = server.scene
     s.set_up_direction(tuple(float(x) for x in scene.up))
     lo, hi = scene.bounds()
     extent = max(float(np.linalg.norm(hi - lo)), 0.2)
     centre = 0.5 * (lo + hi)
     counts = dict.fromkeys(
-        ["robot_meshes", "force_arrows", "contact_frames", "friction_cones", "objects", "planes", "com", "support_polygon"],
+        [
+            "robot_meshes",
+            "force_arrows",
+            "contact_frames",
+            "friction_cones",
+            "objects",
+            "planes",
+            "com",
+            "support_polygon",
+        ],
         0,
     )
 
@@ -578,11 +596,18 @@ def build_scene(server, result, robots=None, shapes="visual"):
     sp = scene.support_polygon
     if len(sp) >= 2:
         loop = np.array([[sp[j], sp[(j + 1) % len(sp)]] for j in range(len(sp))])
-        s.add_line_segments("/support_polygon/outline", loop + scene.up * 0.002, colors=SUPPORT_COLOR, thickness=0.008)
+        s.add_line_segments(
+            "/support_polygon/outline", loop + scene.up * 0.002, colors=SUPPORT_COLOR, thickness=0.008
+        )
         if len(sp) >= 3:
             faces = np.array([[0, j, j + 1] for j in range(1, len(sp) - 1)])
             s.add_mesh_simple(
-                "/support_polygon/area", sp + scene.up * 0.001, faces, color=SUPPORT_COLOR, opacity=0.3, side="double"
+                "/support_polygon/area",
+                sp + scene.up * 0.001,
+                faces,
+                color=SUPPORT_COLOR,
+                opacity=0.3,
+                side="double",
             )
         counts["support_polygon"] = 1
 
@@ -610,7 +635,14 @@ def build_scene(server, result, robots=None, shapes="visual"):
         name = f"/environment/{len(scene.planes) + k}_{o['name']}"
         pose, m = o["pose"], o["mesh"]
         if isinstance(m, np.ndarray):
-            s.add_point_cloud(name, m, colors=OBJECT_COLOR, point_size=0.01, wxyz=_wxyz_of(pose[:3, :3]), position=pose[:3, 3])
+            s.add_point_cloud(
+                name,
+                m,
+                colors=OBJECT_COLOR,
+                point_size=0.01,
+                wxyz=_wxyz_of(pose[:3, :3]),
+                position=pose[:3, 3],
+            )
         else:
             s.add_mesh_simple(
                 name,
@@ -654,9 +686,12 @@ def view(result, port=8080, host="127.0.0.1", robots=None, shapes="visual", bloc
     keeps apart). With ``block`` (default) it serves until interrupted; otherwise it
     returns the server (``server.stop()`` ends it)."""
     viser = _need("viser", "viser")
+    # The result is read before the server starts, so that a bad one starts nothing.
+    data, result_dir = load_result(result)
+    scene = Scene(data, robots=robots, result_dir=result_dir, shapes=shapes)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
-        build_scene(server, result, robots=robots, shapes=shapes)
+        build_scene(server, scene)
     except BaseException:
         server.stop()
         raise
@@ -682,11 +717,19 @@ def main(argv=None):
     ap.add_argument("result", help="result JSON written by `postura solve --out`")
     ap.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
-    ap.add_argument("--robots", help="folder for relative robot paths (default $POSTURA_ROBOTS, else $POSTURA_SHARED/robots)")
-    ap.add_argument("--capsules", action="store_true", help="draw the collision capsules instead of the visual geometry")
+    ap.add_argument(
+        "--robots",
+        help="folder for relative robot paths (default $POSTURA_ROBOTS, else $POSTURA_SHARED/robots)",
+    )
+    ap.add_argument(
+        "--capsules",
+        action="store_true",
+        help="draw the collision capsules instead of the visual geometry",
+    )
     a = ap.parse_args(argv)
     try:
-        view(a.result, port=a.port, host=a.host, robots=a.robots, shapes="capsules" if a.capsules else "visual")
+        shapes = "capsules" if a.capsules else "visual"
+        view(a.result, port=a.port, host=a.host, robots=a.robots, shapes=shapes)
     except (OSError, ValueError, KeyError, ImportError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

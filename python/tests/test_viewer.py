@@ -68,7 +68,10 @@ def free_port():
 
 
 def test_import_postura_does_not_import_the_viewer_packages():
-    code = "import sys, postura; assert callable(postura.view); print(sorted(m for m in ('viser', 'trimesh') if m in sys.modules))"
+    code = (
+        "import sys, postura; assert callable(postura.view); "
+        "print(sorted(m for m in ('viser', 'trimesh') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
 
@@ -85,7 +88,9 @@ def test_scene_graph_of_the_default_result(viser, default_solution):
     links |= {c["link"] for c in robot.collision_capsules()}
     corners = [max(1, len(c.get("point_forces") or [])) for c in result["contacts"]]
     with_friction = [
-        n for n, c in zip(corners, result["contacts"]) if c.get("normal_world") and c.get("friction_coefficient", 0) > 0
+        n
+        for n, c in zip(corners, result["contacts"])
+        if c.get("normal_world") and c.get("friction_coefficient", 0) > 0
     ]
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     try:
@@ -109,7 +114,8 @@ def test_results_from_a_path_a_dict_and_capsules(viser, default_solution, defaul
     import postura.view as pv
 
     d = json.loads(default_solution.to_json())
-    for result, shapes in ((default_result_file, "visual"), (d, "capsules"), (str(default_result_file), "visual")):
+    cases = [(default_result_file, "visual"), (d, "capsules"), (str(default_result_file), "visual")]
+    for result, shapes in cases:
         server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
         try:
             counts = pv.build_scene(server, result, shapes=shapes)
@@ -120,6 +126,21 @@ def test_results_from_a_path_a_dict_and_capsules(viser, default_solution, defaul
         pv.load_result(42)
     with pytest.raises(ValueError, match="robots"):
         pv.Scene({"status": "converged"})
+
+
+def test_command_line_refuses_a_bad_result(viser, tmp_path):
+    """A file that is not a result: exit code 2 and the reason, before any server starts."""
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"status": "converged"}')
+    for arg, reason in ((bad, "robots: expected a list"), (tmp_path / "none.json", "No such file")):
+        out = subprocess.run(
+            [sys.executable, "-m", "postura.view", str(arg), "--port", str(free_port())],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert out.returncode == 2 and reason in out.stderr, out.stderr
+        assert "viser" not in out.stdout, "a server was started"
 
 
 def test_every_environment_type(viser, default_solution):
@@ -204,7 +225,8 @@ def test_browser_shows_the_robot(viser, default_result_file, tmp_path):
     url = f"http://127.0.0.1:{port}/"
     log = open(tmp_path / "viewer.log", "w+")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "postura.view", str(default_result_file), "--host", "127.0.0.1", "--port", str(port)],
+        [sys.executable, "-m", "postura.view", str(default_result_file)]
+        + ["--host", "127.0.0.1", "--port", str(port)],
         stdout=log,
         stderr=subprocess.STDOUT,
     )

@@ -332,6 +332,8 @@ class Scene:
             "com": np.asarray(model.com(x)),
             "mass": model.mass,
             "origins": np.array([np.asarray(p)[:3, 3] for p in poses.values()]),
+            # The base's x axis: the front of most robots (REP 103).
+            "front": _rotation_wxyz(np.asarray(q, dtype=float))[:, 0],
         }
 
     @staticmethod
@@ -428,6 +430,38 @@ class Scene:
             return float(np.dot(self.support_polygon[0], self.up))
         hs = [float(np.dot(p["origin"], self.up)) for p in self.planes if np.dot(p["normal"], self.up) > 0.9]
         return min(hs) if hs else 0.0
+
+    def camera_position(self):
+        """Where the view starts from: a little above the scene, across the widest
+        horizontal spread of the contact points (of the link origins with fewer than two
+        contacts), on the side of the first robot's front unless an unbounded plane of the
+        environment is in the way."""
+        lo, hi = self.bounds()
+        centre, extent = 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)), 0.2)
+        up = self.up
+        e1, e2 = _orthonormal_pair(up)
+        pts = [c["point"] for c in self.contacts]
+        if len(pts) < 2:
+            pts = list(np.concatenate([r["origins"] for r in self.robots])) if self.robots else []
+        flat = np.array([[np.dot(p, e1), np.dot(p, e2)] for p in pts]).reshape(-1, 2)
+        if len(flat) >= 2 and np.ptp(flat, axis=0).max() > 1e-6:
+            w, v = np.linalg.eigh(np.cov(flat.T))
+            side = v[0, 0] * e1 + v[1, 0] * e2  # across the largest spread
+        else:
+            side = e1
+        front = self.robots[0]["front"] if self.robots else e1
+        front = _unit(front - up * np.dot(front, up))
+        if front is not None and np.dot(side, front) < 0:
+            side = -side
+        along = np.cross(up, side)
+        distance = 1.1 * extent + 0.6
+        candidates = [side, -side, along, -along]
+        for h in candidates:
+            pos = centre + _unit(h + 0.3 * np.cross(up, h) + 0.45 * up) * distance
+            walls = [p for p in self.planes if p["half_extents"] is None]
+            if all(np.dot(pos - p["origin"], p["normal"]) > 0 for p in walls):
+                return pos
+        return centre + _unit(side + 0.45 * up) * distance
 
     def bounds(self):
         """Lower and upper corners of the robots' link origins and the contact points."""
@@ -655,11 +689,8 @@ def build_scene(server, result, robots=None, shapes="visual"):
             )
         counts["objects"] += 1
 
-    # The camera: in front of the scene, a little above.
-    e1, e2 = _orthonormal_pair(scene.up)
-    direction = _unit(1.0 * e1 + 0.45 * e2 + 0.4 * scene.up)
     server.initial_camera.look_at = centre
-    server.initial_camera.position = centre + direction * (1.1 * extent + 0.6)
+    server.initial_camera.position = scene.camera_position()
 
     # What the result is.
     status = data.get("status", "?")

@@ -1,4 +1,4 @@
-//! Python bindings of Postura: the `postura` module (issue 20).
+//! Python bindings of Postura: the `postura` module.
 //!
 //! - [`scenario::Scenario`]: a posture scenario from a TOML file or string, or from a
 //!   Python dict with the same keys, editable in Python; it is read by the library's

@@ -20,7 +20,7 @@ use std::sync::Arc;
 /// Configurations `q` are Postura's vector for Python: `[x, y, z, qw, qx, qy, qz,
 /// joints...]` for a free-flying base (root link placement in the world, unit quaternion
 /// w, x, y, z; joints in `joint_names` order), the joints alone for a fixed base.
-/// Wrenches are exerted on the robot, in world coordinates (DESIGN.md): dicts with `link`,
+/// Wrenches are exerted on the robot, in world coordinates: dicts with `link`,
 /// `point_world`, `force_world` and optionally `torque_world` (a pure couple).
 #[pyclass(module = "postura", frozen)]
 pub struct Robot {

@@ -70,17 +70,16 @@ impl Builder {
     fn frame(&mut self, name: &str) {
         let _ = writeln!(self.out, "  <link name=\"{name}\"/>");
     }
-    #[allow(clippy::too_many_arguments)]
+    /// A revolute joint between `links` (parent, child) at `xyz` in the parent, with its
+    /// position limits `lim` and its (effort, velocity) limits.
     fn joint(
         &mut self,
         name: &str,
-        parent: &str,
-        child: &str,
+        (parent, child): (&str, &str),
         xyz: [f64; 3],
         axis: [f64; 3],
         lim: (f64, f64),
-        effort: f64,
-        vel: f64,
+        (effort, vel): (f64, f64),
     ) {
         let _ = write!(
             self.out,
@@ -176,63 +175,51 @@ fn add_legs(b: &mut Builder) {
         let (yaw_lo, yaw_hi) = if s > 0.0 { (-0.5, 0.9) } else { (-0.9, 0.5) };
         b.joint(
             &n("hip_yaw_joint"),
-            "pelvis",
-            &n("hip_yaw_link"),
+            ("pelvis", &n("hip_yaw_link")),
             [0.0, s * 0.09, -0.05],
             Z,
             (yaw_lo, yaw_hi),
-            100.0,
-            6.0,
+            (100.0, 6.0),
         );
         b.joint(
             &n("hip_roll_joint"),
-            &n("hip_yaw_link"),
-            &n("hip_roll_link"),
+            (&n("hip_yaw_link"), &n("hip_roll_link")),
             [0.0, 0.0, 0.0],
             X,
             (roll_lo, roll_hi),
-            150.0,
-            6.0,
+            (150.0, 6.0),
         );
         b.joint(
             &n("hip_pitch_joint"),
-            &n("hip_roll_link"),
-            &n("thigh"),
+            (&n("hip_roll_link"), &n("thigh")),
             [0.0, 0.0, 0.0],
             Y,
             (-2.0, 0.6),
-            200.0,
-            6.0,
+            (200.0, 6.0),
         );
         b.joint(
             &n("knee_joint"),
-            &n("thigh"),
-            &n("shank"),
+            (&n("thigh"), &n("shank")),
             [0.0, 0.0, -0.4],
             Y,
             (0.0, 2.4),
-            250.0,
-            8.0,
+            (250.0, 8.0),
         );
         b.joint(
             &n("ankle_pitch_joint"),
-            &n("shank"),
-            &n("ankle_link"),
+            (&n("shank"), &n("ankle_link")),
             [0.0, 0.0, -0.4],
             Y,
             (-1.2, 0.8),
-            150.0,
-            6.0,
+            (150.0, 6.0),
         );
         b.joint(
             &n("ankle_roll_joint"),
-            &n("ankle_link"),
-            &n("foot"),
+            (&n("ankle_link"), &n("foot")),
             [0.0, 0.0, 0.0],
             X,
             (-0.5, 0.5),
-            80.0,
-            6.0,
+            (80.0, 6.0),
         );
         b.fixed(&n("sole_joint"), &n("foot"), &n("sole"), [0.02, 0.0, -0.08]);
     }
@@ -271,43 +258,35 @@ fn add_torso_and_head(b: &mut Builder) {
     );
     b.joint(
         "torso_yaw_joint",
-        "pelvis",
-        "torso_yaw_link",
+        ("pelvis", "torso_yaw_link"),
         [0.0, 0.0, 0.1],
         Z,
         (-0.8, 0.8),
-        150.0,
-        5.0,
+        (150.0, 5.0),
     );
     b.joint(
         "torso_pitch_joint",
-        "torso_yaw_link",
-        "chest",
+        ("torso_yaw_link", "chest"),
         [0.0, 0.0, 0.06],
         Y,
         (-0.3, 1.1),
-        200.0,
-        5.0,
+        (200.0, 5.0),
     );
     b.joint(
         "neck_yaw_joint",
-        "chest",
-        "neck_yaw_link",
+        ("chest", "neck_yaw_link"),
         [0.0, 0.0, 0.42],
         Z,
         (-1.3, 1.3),
-        10.0,
-        6.0,
+        (10.0, 6.0),
     );
     b.joint(
         "neck_pitch_joint",
-        "neck_yaw_link",
-        "head",
+        ("neck_yaw_link", "head"),
         [0.0, 0.0, 0.05],
         Y,
         (-0.5, 0.8),
-        10.0,
-        6.0,
+        (10.0, 6.0),
     );
 }
 
@@ -370,73 +349,59 @@ fn add_arms(b: &mut Builder) {
         let (roll_lo, roll_hi) = if s > 0.0 { (-0.3, 2.8) } else { (-2.8, 0.3) };
         b.joint(
             &n("shoulder_pitch_joint"),
-            "chest",
-            &n("shoulder_pitch_link"),
+            ("chest", &n("shoulder_pitch_link")),
             [0.0, s * 0.2, 0.35],
             Y,
             (-3.1, 1.0),
-            60.0,
-            6.0,
+            (60.0, 6.0),
         );
         b.joint(
             &n("shoulder_roll_joint"),
-            &n("shoulder_pitch_link"),
-            &n("shoulder_roll_link"),
+            (&n("shoulder_pitch_link"), &n("shoulder_roll_link")),
             [0.0, 0.0, 0.0],
             X,
             (roll_lo, roll_hi),
-            60.0,
-            6.0,
+            (60.0, 6.0),
         );
         b.joint(
             &n("shoulder_yaw_joint"),
-            &n("shoulder_roll_link"),
-            &n("upper_arm"),
+            (&n("shoulder_roll_link"), &n("upper_arm")),
             [0.0, 0.0, 0.0],
             Z,
             (-1.8, 1.8),
-            40.0,
-            6.0,
+            (40.0, 6.0),
         );
         b.joint(
             &n("elbow_joint"),
-            &n("upper_arm"),
-            &n("forearm"),
+            (&n("upper_arm"), &n("forearm")),
             [0.0, 0.0, -0.28],
             Y,
             (-2.4, 0.05),
-            40.0,
-            6.0,
+            (40.0, 6.0),
         );
         b.joint(
             &n("wrist_yaw_joint"),
-            &n("forearm"),
-            &n("wrist_yaw_link"),
+            (&n("forearm"), &n("wrist_yaw_link")),
             [0.0, 0.0, -0.25],
             Z,
             (-1.8, 1.8),
-            15.0,
-            6.0,
+            (15.0, 6.0),
         );
         b.joint(
             &n("wrist_pitch_joint"),
-            &n("wrist_yaw_link"),
-            &n("wrist_pitch_link"),
+            (&n("wrist_yaw_link"), &n("wrist_pitch_link")),
             [0.0, 0.0, 0.0],
             Y,
             (-1.2, 1.2),
-            15.0,
-            6.0,
+            (15.0, 6.0),
         );
         b.joint(
             &n("wrist_roll_joint"),
-            &n("wrist_pitch_link"),
-            &n("palm"),
+            (&n("wrist_pitch_link"), &n("palm")),
             [0.0, 0.0, 0.0],
             X,
             (-1.0, 1.0),
-            15.0,
-            6.0,
+            (15.0, 6.0),
         );
         b.fixed(&n("hand_joint"), &n("palm"), &n("hand"), [0.0, 0.0, -0.08]);
     }

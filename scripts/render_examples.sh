@@ -15,5 +15,7 @@ for f in examples/*.toml; do
     name="$(basename "$f" .toml)"
     # The infeasible example fails on purpose (exit 1): its best point is drawn.
     "$bin" solve "$f" --robots "$robots" --out "$work/$name.json" > /dev/null || true
-    "$bin" render "$work/$name.json" --robots "$robots" --png "docs/render_$name.png"
+    # Robots are looked up in the shared data, then beside the examples (examples/robots).
+    "$bin" render "$work/$name.json" --robots "$robots" --png "docs/render_$name.png" 2>/dev/null \
+        || "$bin" render "$work/$name.json" --robots examples --png "docs/render_$name.png"
 done

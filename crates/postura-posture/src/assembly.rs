@@ -578,6 +578,35 @@ impl<'s> Assembly<'s> {
                 let t = self.graph.world().point_at([target.x, target.y, target.z]);
                 (features::gaze(&cam, &t)?, format!("task {ti} gaze"))
             }
+            TaskSpec::Force {
+                contact,
+                feature,
+                lower,
+                upper,
+            } => {
+                let c = spec.contacts.get(*contact).ok_or_else(|| {
+                    invalid(&item, format!("contact index {contact} out of range"))
+                })?;
+                let rs = &spec.robots[c.robot];
+                if !rs.torque_limits {
+                    return Err(invalid(
+                        &item,
+                        format!(
+                            "a force task on contact '{}' needs torque limits on robot '{}' \
+                             (torque_limits = true): without them the contacts can exchange \
+                             internal forces of any size, so any force is reached and the \
+                             posture says nothing about whether the robot can produce it",
+                            c.name, rs.name
+                        ),
+                    ));
+                }
+                let unit = spec.force_unit(c.robot);
+                let f = self
+                    .graph
+                    .force_feature(*contact, feature, *lower, *upper, unit)
+                    .map_err(|e| invalid(&item, e.to_string()))?;
+                (f, format!("task {ti} force on {}", c.name))
+            }
         };
         self.graph.add_constraint(&mut self.b, &feature, &name)
     }

@@ -238,6 +238,47 @@ pub enum TaskSpec {
         /// Point to look at (world).
         target: Vector3<f64>,
     },
+    /// A force or couple of a contact's wrench within `[lower, upper]` (paper Sec. V-B):
+    /// a component along a direction, the magnitude, or the couple about an axis. The
+    /// contact's robot must have torque limits ([`ForceFeature`]).
+    Force {
+        /// Contact index.
+        contact: usize,
+        /// What is bounded.
+        feature: ForceFeature,
+        /// Lower bound (N, or N·m for a couple; −∞ for none).
+        lower: f64,
+        /// Upper bound (N, or N·m; +∞ for none).
+        upper: f64,
+    },
+}
+
+/// A quantity of a contact's wrench (the wrench the environment applies to the robot at
+/// the origin of the contact frame C).
+///
+/// Bounding a contact force is only meaningful with torque limits: without them the
+/// contacts can exchange internal forces of any size (two hands pushing on two opposite
+/// walls balance each other whatever they push with), so any force is reached by some
+/// posture, which says nothing about whether the robot can produce it. Problems with a
+/// force task on a robot without torque limits are refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ForceFeature {
+    /// The force's component along a unit direction (N), given in the world or in C.
+    Along {
+        /// Unit direction.
+        direction: Vector3<f64>,
+        /// Whether `direction` is written in the contact frame C (else in the world).
+        in_contact_frame: bool,
+    },
+    /// The force's magnitude (N); written `‖f‖²` within the squared bounds.
+    Magnitude,
+    /// The couple about a unit axis through C's origin (N·m), given in the world or in C.
+    Couple {
+        /// Unit axis.
+        axis: Vector3<f64>,
+        /// Whether `axis` is written in the contact frame C (else in the world).
+        in_contact_frame: bool,
+    },
 }
 
 /// A cost term; the cost is their sum.

@@ -102,6 +102,9 @@ pub enum CheckKind {
     TaskCom,
     /// A gaze task: the target's distance off the optical axis, or behind the camera.
     TaskGaze,
+    /// A force task: the contact's force component, magnitude or couple (recomputed from
+    /// its point forces and its frame by forward kinematics) outside its bounds.
+    TaskForce,
     /// Self-collision (4): the smallest distance of the pairs kept apart, against ε.
     SelfCollision,
     /// Environment collision (5): the smallest distance to an object, against ε.
@@ -130,6 +133,7 @@ impl CheckKind {
             CheckKind::TaskRotation => "task_rotation",
             CheckKind::TaskCom => "task_com",
             CheckKind::TaskGaze => "task_gaze",
+            CheckKind::TaskForce => "task_force",
             CheckKind::SelfCollision => "self_collision",
             CheckKind::EnvironmentCollision => "environment_collision",
         }
@@ -412,6 +416,8 @@ fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &
     if rs.torque_limits {
         out.push(torque_limits(model, &mut data, &states, &subject, tol));
     }
+    let weight = (model.total_mass() * model.gravity().norm()).max(1.0);
+    force_task_checks(spec, &states, weight, tol, out);
     let at = RobotAt {
         spec,
         robot: ri,
@@ -984,6 +990,65 @@ fn task_checks(at: &RobotAt<'_>, ti: usize, t: &TaskSpec, out: &mut Vec<Check>) 
             ));
         }
         _ => {}
+    }
+}
+
+/// The force tasks on the contacts of `states`: the contact's resultant force and its
+/// moment about the contact frame's origin, from the point forces and the couple, against
+/// the task's bounds; tolerance `tol.wrench × weight` (N, or N·m).
+fn force_task_checks(
+    spec: &PostureSpec,
+    states: &[(&ContactSpec, ContactState)],
+    weight: f64,
+    tol: &VerifyTolerances,
+    out: &mut Vec<Check>,
+) {
+    for (ti, t) in spec.tasks.iter().enumerate() {
+        let TaskSpec::Force {
+            contact,
+            feature,
+            lower,
+            upper,
+        } = t
+        else {
+            continue;
+        };
+        let Some((c, s)) = spec
+            .contacts
+            .get(*contact)
+            .and_then(|c| states.iter().find(|(x, _)| std::ptr::eq(*x, c)))
+        else {
+            continue;
+        };
+        let force: Vector3<f64> = s.forces.iter().map(|(_, f)| f).sum();
+        let moment = s.couple
+            + s.forces
+                .iter()
+                .map(|(p, f)| (p - s.origin).cross(f))
+                .sum::<Vector3<f64>>();
+        let axis = |d: &Vector3<f64>, in_c: bool| if in_c { s.rotation * d } else { *d };
+        let (value, unit, what) = match feature {
+            ForceFeature::Along {
+                direction,
+                in_contact_frame,
+            } => (force.dot(&axis(direction, *in_contact_frame)), "N", "force"),
+            ForceFeature::Magnitude => (force.norm(), "N", "force magnitude"),
+            ForceFeature::Couple {
+                axis: a,
+                in_contact_frame,
+            } => (moment.dot(&axis(a, *in_contact_frame)), "N·m", "couple"),
+        };
+        let excess = (lower - value).max(value - upper).max(0.0);
+        let mut check = Check::new(
+            CheckKind::TaskForce,
+            format!("task {ti}"),
+            &c.name,
+            excess,
+            tol.wrench * weight,
+            unit,
+        );
+        check.note = format!("{what} {value:.9} {unit}, bounds [{lower}, {upper}]");
+        out.push(check);
     }
 }
 

@@ -16,7 +16,7 @@
 
 use crate::entity::FrameRef;
 use crate::features::{Feature, FeatureGraph};
-use crate::problem::{invalid, PostureError, PostureSpec, WrenchModel};
+use crate::problem::{invalid, ForceFeature, PostureError, PostureSpec, WrenchModel};
 use nalgebra::Vector3;
 use postura_expr::{Coordinate, Point, Variable, VectorLike, Wrench};
 
@@ -198,5 +198,65 @@ impl FeatureGraph {
             lower: vec![0.0; 6],
             upper: vec![0.0; 6],
         })
+    }
+    /// `lower ≤ q ≤ upper` for a quantity q of contact `contact`'s wrench
+    /// ([`ForceFeature`]), divided by the force unit `unit` (the magnitude as
+    /// `‖f‖² / unit²` within the squared bounds, a negative lower bound counting as 0).
+    pub fn force_feature(
+        &mut self,
+        contact: usize,
+        feature: &ForceFeature,
+        lower: f64,
+        upper: f64,
+        unit: f64,
+    ) -> Result<Feature, PostureError> {
+        let cf = self.contact_force(contact)?;
+        let world = self.world();
+        let ctx = self.context().clone();
+        let w = self.contact_wrench(contact)?;
+        let frame = self.frame(&cf.frame)?;
+        let along = |d: &Vector3<f64>, in_c: bool| {
+            if in_c {
+                frame.vector_along((*d).into())
+            } else {
+                world.vector_along((*d).into())
+            }
+        };
+        let k = 1.0 / unit;
+        let (row, lo, hi) = match feature {
+            ForceFeature::Along {
+                direction,
+                in_contact_frame,
+            } => (
+                w.force().dot(along(direction, *in_contact_frame)) * k,
+                lower * k,
+                upper * k,
+            ),
+            ForceFeature::Magnitude => {
+                let lo = lower.max(0.0) * k;
+                (
+                    w.force().squared_norm() * (k * k),
+                    lo * lo,
+                    (upper * k).powi(2),
+                )
+            }
+            ForceFeature::Couple {
+                axis,
+                in_contact_frame,
+            } => {
+                if cf.points.len() < 2 && !cf.with_couple {
+                    return Err(invalid(
+                        "couple task",
+                        "the contact exerts a single point force, which has no couple about its point: give the contact `wrench = \"wrench\"` (a force and a couple) or a sole",
+                    ));
+                }
+                (
+                    w.moment().dot(along(axis, *in_contact_frame)) * k,
+                    lower * k,
+                    upper * k,
+                )
+            }
+        };
+        Feature::from_rows(&ctx, &[(row, lo, hi)])
     }
 }

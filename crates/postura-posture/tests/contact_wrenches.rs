@@ -5,8 +5,8 @@
 use nalgebra::Vector3;
 use postura_manifold::{make, ManifoldRef};
 use postura_posture::{
-    parse_scenario, verify, EquilibriumForm, PostureSpec, ScenarioOptions, VerifyTolerances,
-    WrenchModel, DEFAULT_SCENARIO,
+    parse_scenario, verify, CheckKind, EquilibriumForm, ForceFeature, PostureSpec, ScenarioOptions,
+    TaskSpec, VerifyTolerances, WrenchModel, DEFAULT_SCENARIO,
 };
 use postura_sqp::check_function_derivatives;
 
@@ -123,6 +123,38 @@ fn equilibrium_rows_match_an_independent_recomputation_and_finite_differences() 
                 assert_close(value[3 + k], wf[k], wf.norm(), "contact force");
                 assert_close(value[6 + k], wm[k], wm.norm(), "contact moment");
             }
+            // The force features of contact 0 (a sole): a component along a direction of
+            // its contact frame, the squared magnitude, the couple about a world axis.
+            let (rc, _) = {
+                let mut d = postura_robot::Data::new(&model);
+                model.forward_kinematics(&mut d, &x).unwrap();
+                let (rl, _) = model.link_placement(&d, spec.contacts[0].link);
+                (rl * spec.contacts[0].frame.0, ())
+            };
+            let dir = Vector3::new(0.3, -0.2, 0.9).normalize();
+            let cases = [
+                (
+                    ForceFeature::Along {
+                        direction: dir,
+                        in_contact_frame: true,
+                    },
+                    wf.dot(&(rc * dir)) / unit,
+                ),
+                (ForceFeature::Magnitude, wf.norm_squared() / (unit * unit)),
+                (
+                    ForceFeature::Couple {
+                        axis: dir,
+                        in_contact_frame: false,
+                    },
+                    wm.dot(&dir) / unit,
+                ),
+            ];
+            for (feature, expected) in cases {
+                let ft = graph.force_feature(0, &feature, 0.0, 1.0, unit).unwrap();
+                let mut fun = ctx.to_function(&ft.expr, "force feature").unwrap();
+                let value = evaluate_checked(&mut fun, &manifolds, &values);
+                assert_close(value[0], expected, expected.abs(), "force feature");
+            }
             checked = true;
             Ok(())
         })
@@ -186,4 +218,33 @@ fn both_equilibrium_forms_give_verified_postures() {
     assert!(solves_and_verifies(EquilibriumForm::InverseStatics, true));
     // Without torque limits the default writes the equilibrium on the geometric layer.
     assert!(solves_and_verifies(EquilibriumForm::Auto, false));
+}
+
+#[test]
+fn magnitude_and_couple_tasks_hold_in_the_solved_posture() {
+    let mut spec = default_spec();
+    // At most 300 N on the left foot, and no couple about its vertical axis.
+    spec.tasks.push(TaskSpec::Force {
+        contact: 0,
+        feature: ForceFeature::Magnitude,
+        lower: 0.0,
+        upper: 300.0,
+    });
+    spec.tasks.push(TaskSpec::Force {
+        contact: 0,
+        feature: ForceFeature::Couple {
+            axis: Vector3::z(),
+            in_contact_frame: true,
+        },
+        lower: 0.0,
+        upper: 0.0,
+    });
+    let sol = spec.build().unwrap().solve();
+    assert!(sol.status.is_converged(), "{}", sol.summary());
+    let report = verify(&sol, &VerifyTolerances::default());
+    assert!(report.passed(), "{}", report.summary());
+    assert_eq!(report.of_kind(CheckKind::TaskForce).count(), 2);
+    let c = &sol.contacts[0];
+    let f: Vector3<f64> = c.point_forces.iter().map(|(_, f)| f).sum();
+    assert!(f.norm() <= 300.0 + 1e-6, "{} N", f.norm());
 }

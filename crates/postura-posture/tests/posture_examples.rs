@@ -368,6 +368,8 @@ fn shared_robot_examples_verify() {
         if name == "talos_table.toml" {
             assert!(report.of_kind(CheckKind::ContactInBounds).count() > 0);
             assert!(report.of_kind(CheckKind::EnvironmentCollision).count() > 0);
+            // The table pushes up on the gripper with 100 N.
+            assert_applied_force(&sol, &report, "right_gripper", Vector3::z(), 100.0);
         }
     }
 }
@@ -384,6 +386,7 @@ fn every_example_is_covered() {
     let covered = [
         "anymal_standing.toml",
         "g1_standing.toml",
+        "humanoid_push.toml",
         "humanoid_surfaces.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
@@ -418,4 +421,51 @@ fn infeasible_example_fails_with_a_clear_status() {
 fn default_scenario_is_the_wall_example() {
     let text = std::fs::read_to_string(examples_dir().join("humanoid_wall.toml")).unwrap();
     assert_eq!(text, postura_posture::DEFAULT_SCENARIO);
+}
+
+/// The force that the environment applies to contact `name`, recomputed from the result's
+/// point forces, is `value` ± 1e-6 N along `direction`, and the verifier checked it.
+fn assert_applied_force(
+    sol: &PostureSolution,
+    report: &VerificationReport,
+    name: &str,
+    direction: Vector3<f64>,
+    value: f64,
+) {
+    let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
+    let f: Vector3<f64> = if c.point_forces.is_empty() {
+        c.force_world
+    } else {
+        c.point_forces.iter().map(|(_, f)| f).sum()
+    };
+    let along = f.dot(&direction);
+    assert!(
+        (along - value).abs() < 1e-6,
+        "{name}: {along} N, not {value} N"
+    );
+    let checks: Vec<_> = report.of_kind(CheckKind::TaskForce).collect();
+    assert_eq!(checks.len(), 1, "one force check");
+    assert!(checks[0].passed);
+}
+
+#[test]
+fn humanoid_pushes_the_wall_with_100_newtons() {
+    let sol = solve_example("humanoid_push.toml", &builtin_root());
+    let report = assert_verified("humanoid_push.toml", &sol);
+    assert_applied_force(&sol, &report, "right_hand", Vector3::y(), 100.0);
+    // The torque limits hold at that push (checked by inverse statics in the verifier).
+    assert!(report.of_kind(CheckKind::TorqueLimits).all(|c| c.passed));
+}
+
+#[test]
+fn a_force_task_without_torque_limits_is_refused() {
+    let path = examples_dir().join("humanoid_push.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("torque_limits = true", "torque_limits = false");
+    let spec =
+        postura_posture::parse_scenario(&text, "push.toml", &ScenarioOptions::default()).unwrap();
+    let err = spec.build().unwrap_err().to_string();
+    assert!(err.contains("needs torque limits"), "{err}");
+    assert!(err.contains("right_hand"), "{err}");
 }

@@ -8,6 +8,7 @@
 
 mod contacts;
 mod costs;
+mod force_tasks;
 mod objects;
 mod robots;
 mod solver;
@@ -105,7 +106,11 @@ pub fn parse_scenario(
         spec.contacts.push(contact);
     }
     for (i, t) in doc.task.iter().enumerate() {
-        let task = tasks::parse_task(&ctx, i, t, &spec.robots)?;
+        let task = if force_tasks::is_force_task(t) {
+            force_tasks::parse_force_task(&ctx, i, t, &spec)?
+        } else {
+            tasks::parse_task(&ctx, i, t, &spec.robots)?
+        };
         spec.tasks.push(task);
     }
     for (i, c) in doc.cost.iter().enumerate() {

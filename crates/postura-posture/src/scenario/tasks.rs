@@ -1,5 +1,6 @@
 //! `[[task]]`: constraints on a robot — a link frame's position and/or orientation
 //! (`position`, `orientation`, `frame`), the centre of mass (`com`), a gaze (`gaze`).
+//! The force tasks on a contact's wrench are read by `force_tasks`.
 
 use super::toml_types::TaskToml;
 use super::{link_frame, link_index, quat, robot_index, v, Ctx, ScenarioError};
@@ -73,7 +74,10 @@ pub(super) fn parse_task(
         "gaze" => gaze_task(&tc),
         other => tc.err(
             "type",
-            format!("unknown task type '{other}' (position, orientation, frame, com, gaze)"),
+            format!(
+                "unknown task type '{other}' (position, orientation, frame, com, gaze, force, \
+                 force_magnitude, couple)"
+            ),
         ),
     }
 }

@@ -146,6 +146,12 @@ pub(super) struct TaskToml {
     pub(super) rotation_wxyz: Option<[f64; 4]>,
     pub(super) lower: Option<[f64; 3]>,
     pub(super) upper: Option<[f64; 3]>,
+    pub(super) contact: Option<Spanned<String>>,
+    pub(super) direction: Option<[f64; 3]>,
+    pub(super) expressed_in: Option<Spanned<String>>,
+    pub(super) value: Option<f64>,
+    pub(super) min: Option<f64>,
+    pub(super) max: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

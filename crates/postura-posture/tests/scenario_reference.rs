@@ -354,3 +354,43 @@ fn documented_keys_are_exactly_the_accepted_keys() {
     let sections: BTreeSet<String> = r.tables.keys().map(|(s, _)| s.clone()).collect();
     assert_eq!(sections, checked, "every documented section is checked");
 }
+
+/// A value of `key` as some reference block writes it in a `section` table.
+fn sample_value(r: &Reference, section: &str, key: &str) -> Option<toml::Value> {
+    r.blocks.iter().find_map(|b| {
+        let doc: toml::Table = toml::from_str(b).ok()?;
+        tables_of(&doc)
+            .into_iter()
+            .filter(|(s, _, _)| s == section)
+            .find_map(|(_, _, t)| t.get(key).cloned())
+    })
+}
+
+#[test]
+fn a_key_of_another_type_is_refused() {
+    let r = read_reference();
+    let base = "[[robot]]\nname = \"h\"\nurdf = \"builtin:humanoid\"\n\
+                [[object]]\nname = \"ground\"\ntype = \"plane\"\npoint = [0, 0, 0]\nnormal = [0, 0, 1]\n\
+                [[contact]]\nname = \"left_foot\"\nlink = \"left_sole\"\ntype = \"planar\"\n\
+                surface = \"ground\"\nsole = [0.1, 0.05]\n";
+    let mut refused = 0;
+    for section in ["task", "cost"] {
+        for kind in r.types(section) {
+            let own = documented(&r, section, &kind).unwrap();
+            for key in r.section_keys(section).difference(&own) {
+                let value = sample_value(&r, section, key)
+                    .unwrap_or_else(|| panic!("no sample of {section}.{key}"));
+                let text = format!("{base}[[{section}]]\ntype = \"{kind}\"\n{key} = {value}\n");
+                let err = parse_scenario(&text, "s.toml", &ScenarioOptions::default())
+                    .expect_err(&format!("{section} '{kind}' with `{key}`"))
+                    .to_string();
+                assert!(
+                    err.contains(&format!(".{key}: does not apply to a '{kind}' {section}")),
+                    "{section} '{kind}' with `{key}`: {err}"
+                );
+                refused += 1;
+            }
+        }
+    }
+    assert!(refused > 20, "{refused} cases");
+}

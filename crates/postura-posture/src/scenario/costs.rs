@@ -6,6 +6,20 @@ use super::toml_types::CostToml;
 use super::{robot_index, v, Ctx, ScenarioError};
 use crate::problem::{CostSpec, PostureSpec};
 
+/// The keys each cost type reads besides `type` (docs/scenario.md).
+pub(super) const KEYS: super::KeysByType = &[
+    (
+        &["posture"],
+        &["weight", "robot", "reference", "base_weight"],
+    ),
+    (&["forces"], &["weight"]),
+    (&["torques"], &["weight", "robot"]),
+    (
+        &["desired_force"],
+        &["weight", "contact", "direction", "value"],
+    ),
+];
+
 /// The cost term of table `i` on the robots and contacts of `spec`.
 pub(super) fn parse_cost(
     ctx: &Ctx<'_>,

@@ -105,7 +105,9 @@ pub fn parse_scenario(
         let contact = contacts::parse_contact(&ctx, i, c, &spec)?;
         spec.contacts.push(contact);
     }
+    let raw: toml::Table = toml::from_str(text).unwrap_or_default();
     for (i, t) in doc.task.iter().enumerate() {
+        type_keys(&ctx, &raw, "task", i, &t.kind, tasks::KEYS)?;
         let task = if force_tasks::is_force_task(t) {
             force_tasks::parse_force_task(&ctx, i, t, &spec)?
         } else {
@@ -114,6 +116,7 @@ pub fn parse_scenario(
         spec.tasks.push(task);
     }
     for (i, c) in doc.cost.iter().enumerate() {
+        type_keys(&ctx, &raw, "cost", i, &c.kind, costs::KEYS)?;
         let cost = costs::parse_cost(&ctx, i, c, &spec)?;
         spec.costs.push(cost);
     }
@@ -183,6 +186,50 @@ fn v(a: [f64; 3]) -> Vector3<f64> {
 
 /// The index of the robot named by `r` (`field` in errors, `at` its table); may be
 /// omitted when there is one robot.
+/// The keys of each type of a table kind: (types, the keys they read besides `type`).
+pub(super) type KeysByType = &'static [(&'static [&'static str], &'static [&'static str])];
+
+/// Refuses a key of table `section[i]` that its `type` does not read (a key of another
+/// type has no effect and is a mistake). Unknown types are left to the table's reader.
+fn type_keys(
+    ctx: &Ctx<'_>,
+    raw: &toml::Table,
+    section: &str,
+    i: usize,
+    kind: &Spanned<String>,
+    by_type: KeysByType,
+) -> Result<(), ScenarioError> {
+    let Some(keys) = by_type
+        .iter()
+        .find(|(types, _)| types.contains(&kind.get_ref().as_str()))
+        .map(|(_, k)| *k)
+    else {
+        return Ok(());
+    };
+    let Some(table) = raw
+        .get(section)
+        .and_then(|a| a.as_array())
+        .and_then(|a| a.get(i))
+        .and_then(|t| t.as_table())
+    else {
+        return Ok(());
+    };
+    for key in table.keys() {
+        if key != "type" && !keys.contains(&key.as_str()) {
+            return ctx.err(
+                kind.span().start,
+                format!("{section}[{i}] ({}).{key}", kind.get_ref()),
+                format!(
+                    "does not apply to a '{}' {section} (its keys: type, {})",
+                    kind.get_ref(),
+                    keys.join(", ")
+                ),
+            );
+        }
+    }
+    Ok(())
+}
+
 fn robot_index(
     ctx: &Ctx<'_>,
     robots: &[RobotSpec],

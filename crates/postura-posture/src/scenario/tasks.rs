@@ -8,6 +8,39 @@ use crate::problem::{RobotSpec, TaskSpec};
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::Model;
 
+/// The keys each task type reads besides `type` (docs/scenario.md).
+pub(super) const KEYS: super::KeysByType = &[
+    (
+        &["position", "orientation", "frame"],
+        &[
+            "robot",
+            "link",
+            "offset",
+            "frame_rotation_wxyz",
+            "target",
+            "axes",
+            "rotation_wxyz",
+        ],
+    ),
+    (&["com"], &["robot", "target", "lower", "upper"]),
+    (
+        &["gaze"],
+        &["robot", "link", "offset", "frame_rotation_wxyz", "target"],
+    ),
+    (
+        &["force", "force_magnitude", "couple"],
+        &[
+            "robot",
+            "contact",
+            "direction",
+            "expressed_in",
+            "value",
+            "min",
+            "max",
+        ],
+    ),
+];
+
 /// What every task type reads first: the robot, its model and the frame in the link.
 struct TaskCommon<'a> {
     ctx: &'a Ctx<'a>,

@@ -514,6 +514,20 @@ impl PostureSolution {
                 "contact {:<14} {:<18} at ({:.3}, {:.3}, {:.3}) force ({:8.2}, {:8.2}, {:8.2}) N",
                 c.name, c.link, p.x, p.y, p.z, f.x, f.y, f.z
             );
+            if let Some(l) = &c.surface {
+                let u: Vec<String> = l.u.iter().map(|x| format!("{x:.4}")).collect();
+                let n = l.normal_world;
+                let _ = writeln!(
+                    s,
+                    "  on {} '{}' at u = ({}), normal ({:.3}, {:.3}, {:.3})",
+                    l.kind,
+                    l.object,
+                    u.join(", "),
+                    n.x,
+                    n.y,
+                    n.z
+                );
+            }
         }
         s
     }

@@ -280,6 +280,10 @@ fn humanoid_surfaces_verifies_with_the_locations_the_solver_chose() {
     let report = assert_verified("humanoid_surfaces", &sol);
     assert!(report.of_kind(CheckKind::ContactOrientation).count() >= 2);
     assert!(report.of_kind(CheckKind::ContactInBounds).count() >= 1);
+    // The summary says where the solver put the surface contacts.
+    let summary = sol.summary();
+    assert!(summary.contains("on sphere 'ball' at u = ("), "{summary}");
+    assert!(summary.contains("on plane 'step' at u = ("), "{summary}");
     for name in ["left_foot", "right_hand"] {
         let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
         let s = c.surface.as_ref().expect("a surface location");

@@ -12,7 +12,6 @@ use crate::settings::EquilibriumForm;
 use crate::state::shared_robot;
 use nalgebra::{Matrix3, Vector3};
 use postura_manifold::{make, ManifoldRef};
-use postura_robot::{CollisionModel, CollisionOptions};
 use postura_sqp::{Function, ProblemBuilder, ProblemError, VariableId};
 use std::sync::Arc;
 
@@ -145,10 +144,9 @@ impl PostureSpec {
             }
             let item = format!("robot '{}' collision", rs.name);
             // Meshes that cannot be used are an error unless the model was loaded
-            // with CollisionMeshes::Skip.
-            let opts = CollisionOptions::default();
-            let cm = CollisionModel::build(&rs.model, opts).map_err(robot_err(&item))?;
-            rs.collision = Some(Arc::new(cm));
+            // with CollisionMeshes::Skip. Built once per model in this process.
+            let cm = crate::cache::shared_collision_model(&rs.model).map_err(robot_err(&item))?;
+            rs.collision = Some(cm);
         }
         Ok(())
     }

@@ -12,6 +12,7 @@
 
 mod assembly;
 pub mod build;
+mod cache;
 pub mod entity;
 pub mod features;
 pub mod functions;
@@ -26,6 +27,7 @@ mod verify_surface;
 pub mod wrenches;
 
 pub use build::PostureProblem;
+pub use cache::shared_collision_model;
 pub use entity::{Entity, FrameRef};
 pub use features::{Feature, FeatureGraph};
 pub use functions::Plane;

@@ -6,8 +6,7 @@ use super::{quat, Ctx, ScenarioError};
 use crate::problem::RobotSpec;
 use nalgebra::Vector3;
 use postura_robot::{
-    load_robot_with, CollisionMeshes, CollisionModel, CollisionOptions, CollisionSource,
-    LoadOptions, Model, RootKind,
+    load_robot_with, CollisionMeshes, CollisionSource, LoadOptions, Model, RootKind,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -51,8 +50,8 @@ pub(super) fn parse_robot(
     // Under collision_meshes = "skip" the collision model is built here, so that
     // the skipped links are known (CollisionModel::skipped) before the solve.
     let collision = if meshes == CollisionMeshes::Skip {
-        match CollisionModel::build(&model, CollisionOptions::default()) {
-            Ok(cm) => Some(Arc::new(cm)),
+        match crate::cache::shared_collision_model(&model) {
+            Ok(cm) => Some(cm),
             Err(e) => return ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
         }
     } else {
@@ -157,15 +156,25 @@ fn load_model(
         collision_source,
         ..LoadOptions::default()
     };
-    let model = load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {
-        if gravity != m.gravity() {
-            m.with_gravity(gravity)
-        } else {
-            Ok(m)
-        }
+    // Loaded once per process for the same files, options and gravity (crate::cache).
+    let what = format!(
+        "{urdf_path:?} {srdf:?} {root:?} {meshes:?} {collision_source:?} {:?}",
+        [gravity.x, gravity.y, gravity.z].map(f64::to_bits)
+    );
+    let mut files = vec![Path::new(&urdf_path)];
+    files.extend(srdf.as_deref());
+    let key = crate::cache::ModelKey::new(what, &files);
+    let model = crate::cache::model(key, || {
+        load_robot_with(&urdf_path, srdf.as_deref(), &load_opts).and_then(|m| {
+            if gravity != m.gravity() {
+                m.with_gravity(gravity)
+            } else {
+                Ok(m)
+            }
+        })
     });
     match model {
-        Ok(m) => Ok((Arc::new(m), meshes)),
+        Ok(m) => Ok((m, meshes)),
         Err(e) => ctx.err(r.urdf.span().start, format!("{f}.urdf"), e.to_string()),
     }
 }

@@ -3,15 +3,13 @@
 //! (docs/formats.md, "Batch problems").
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use postura_posture::{
-    load_scenario, parse_scenario, ContactGeometry, PostureSpec, ScenarioOptions, Support,
-    TaskSpec, DEFAULT_SCENARIO,
+    load_scenario, parse_scenario, shared_collision_model, ContactGeometry, PostureSpec,
+    ScenarioOptions, Support, TaskSpec, DEFAULT_SCENARIO,
 };
-use postura_robot::{CollisionModel, CollisionOptions};
 use rand::{Rng, SeedableRng};
 use serde_json::{Map, Value};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
 /// A problem read from a line, ready to build.
 pub struct BatchProblem {
@@ -60,9 +58,9 @@ impl ScenarioCache {
             .any(|o| o.collision_margin.is_some());
         for r in &mut spec.robots {
             if r.collision.is_none() && (r.self_collision.is_some() || env) {
-                let cm = CollisionModel::build(&r.model, CollisionOptions::default())
+                let cm = shared_collision_model(&r.model)
                     .map_err(|e| format!("robot '{}' collision: {e}", r.name))?;
-                r.collision = Some(Arc::new(cm));
+                r.collision = Some(cm);
             }
         }
         self.specs.push(spec);

@@ -4,10 +4,14 @@
 use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
 use std::sync::Arc;
 
-fn scenario_with_urdf(path: &std::path::Path) -> String {
+fn scenario_with_urdf(urdf: &std::path::Path, srdf: &std::path::Path) -> String {
     let text = DEFAULT_SCENARIO.replace(
         "urdf = \"builtin:humanoid\"",
-        &format!("urdf = {:?}", path.display().to_string()),
+        &format!(
+            "urdf = {:?}\nsrdf = {:?}",
+            urdf.display().to_string(),
+            srdf.display().to_string()
+        ),
     );
     assert_ne!(
         text, DEFAULT_SCENARIO,
@@ -21,8 +25,10 @@ fn the_same_urdf_is_loaded_once_and_an_edited_one_again() {
     let dir = std::env::temp_dir().join(format!("postura-model-cache-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let urdf = dir.join("humanoid.urdf");
+    let srdf = dir.join("humanoid.srdf");
     std::fs::write(&urdf, postura_robot::humanoid::urdf()).unwrap();
-    let text = scenario_with_urdf(&urdf);
+    std::fs::write(&srdf, postura_robot::humanoid::srdf()).unwrap();
+    let text = scenario_with_urdf(&urdf, &srdf);
     let opts = ScenarioOptions::default();
     let a = parse_scenario(&text, "a", &opts).unwrap();
     let b = parse_scenario(&text, "b", &opts).unwrap();

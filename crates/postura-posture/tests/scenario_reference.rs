@@ -374,13 +374,19 @@ fn a_key_of_another_type_is_refused() {
                 [[contact]]\nname = \"left_foot\"\nlink = \"left_sole\"\ntype = \"planar\"\n\
                 surface = \"ground\"\nsole = [0.1, 0.05]\n";
     let mut refused = 0;
-    for section in ["task", "cost"] {
+    for section in ["contact", "task", "cost"] {
         for kind in r.types(section) {
             let own = documented(&r, section, &kind).unwrap();
             for key in r.section_keys(section).difference(&own) {
                 let value = sample_value(&r, section, key)
                     .unwrap_or_else(|| panic!("no sample of {section}.{key}"));
-                let text = format!("{base}[[{section}]]\ntype = \"{kind}\"\n{key} = {value}\n");
+                let named = if section == "contact" {
+                    "name = \"c\"\nlink = \"right_hand\"\n"
+                } else {
+                    ""
+                };
+                let text =
+                    format!("{base}[[{section}]]\n{named}type = \"{kind}\"\n{key} = {value}\n");
                 let err = parse_scenario(&text, "s.toml", &ScenarioOptions::default())
                     .expect_err(&format!("{section} '{kind}' with `{key}`"))
                     .to_string();

@@ -9,6 +9,51 @@ use crate::problem::*;
 use nalgebra::{Matrix3, Vector3};
 use std::sync::Arc;
 
+/// The keys every contact type reads.
+const COMMON: [&str; 11] = [
+    "name",
+    "robot",
+    "link",
+    "offset",
+    "frame_rotation_wxyz",
+    "friction",
+    "cone",
+    "faces",
+    "wrench",
+    "sole",
+    "corners",
+];
+
+/// The keys each contact type reads besides `type` (docs/scenario.md).
+pub(super) const KEYS: super::KeysByType = &[
+    (
+        &["planar", "point", "surface"],
+        &concat_keys::<13>(&COMMON, &["surface", "bilateral"]),
+    ),
+    (
+        &["fixed"],
+        &concat_keys::<15>(
+            &COMMON,
+            &["position", "rotation_wxyz", "bilateral", "normal"],
+        ),
+    ),
+];
+
+/// `a` followed by `b` (N = their lengths' sum), at compile time.
+const fn concat_keys<const N: usize>(a: &[&'static str], b: &[&'static str]) -> [&'static str; N] {
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < a.len() {
+        out[i] = a[i];
+        i += 1;
+    }
+    while i < N {
+        out[i] = b[i - a.len()];
+        i += 1;
+    }
+    out
+}
+
 /// One contact table being read: where its errors point and what they name.
 struct Cnt<'a> {
     ctx: &'a Ctx<'a>,

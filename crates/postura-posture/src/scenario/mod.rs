@@ -101,13 +101,16 @@ pub fn parse_scenario(
         let object = objects::parse_object(&ctx, i, o, &spec.robots, &spec.environment)?;
         spec.environment.push(object);
     }
+    let raw: toml::Table = toml::from_str(text).unwrap_or_default();
     for (i, c) in doc.contact.iter().enumerate() {
+        let item = format!("contact[{i}] '{}'", c.name.get_ref());
+        type_keys(&ctx, &raw, ("contact", i, &item), &c.kind, contacts::KEYS)?;
         let contact = contacts::parse_contact(&ctx, i, c, &spec)?;
         spec.contacts.push(contact);
     }
-    let raw: toml::Table = toml::from_str(text).unwrap_or_default();
     for (i, t) in doc.task.iter().enumerate() {
-        type_keys(&ctx, &raw, "task", i, &t.kind, tasks::KEYS)?;
+        let item = format!("task[{i}] ({})", t.kind.get_ref());
+        type_keys(&ctx, &raw, ("task", i, &item), &t.kind, tasks::KEYS)?;
         let task = if force_tasks::is_force_task(t) {
             force_tasks::parse_force_task(&ctx, i, t, &spec)?
         } else {
@@ -116,7 +119,8 @@ pub fn parse_scenario(
         spec.tasks.push(task);
     }
     for (i, c) in doc.cost.iter().enumerate() {
-        type_keys(&ctx, &raw, "cost", i, &c.kind, costs::KEYS)?;
+        let item = format!("cost[{i}] ({})", c.kind.get_ref());
+        type_keys(&ctx, &raw, ("cost", i, &item), &c.kind, costs::KEYS)?;
         let cost = costs::parse_cost(&ctx, i, c, &spec)?;
         spec.costs.push(cost);
     }
@@ -189,13 +193,13 @@ fn v(a: [f64; 3]) -> Vector3<f64> {
 /// The keys of each type of a table kind: (types, the keys they read besides `type`).
 pub(super) type KeysByType = &'static [(&'static [&'static str], &'static [&'static str])];
 
-/// Refuses a key of table `section[i]` that its `type` does not read (a key of another
-/// type has no effect and is a mistake). Unknown types are left to the table's reader.
+/// Refuses a key of table `section[i]` (named `item` in errors) that its `type` does not
+/// read (a key of another type has no effect and is a mistake). Unknown types are left to
+/// the table's reader.
 fn type_keys(
     ctx: &Ctx<'_>,
     raw: &toml::Table,
-    section: &str,
-    i: usize,
+    (section, i, item): (&str, usize, &str),
     kind: &Spanned<String>,
     by_type: KeysByType,
 ) -> Result<(), ScenarioError> {
@@ -218,7 +222,7 @@ fn type_keys(
         if key != "type" && !keys.contains(&key.as_str()) {
             return ctx.err(
                 kind.span().start,
-                format!("{section}[{i}] ({}).{key}", kind.get_ref()),
+                format!("{item}.{key}"),
                 format!(
                     "does not apply to a '{}' {section} (its keys: type, {})",
                     kind.get_ref(),

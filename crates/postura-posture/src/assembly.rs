@@ -601,8 +601,7 @@ impl<'s> Assembly<'s> {
                 let unit = spec.force_unit(c.robot);
                 let f = self
                     .graph
-                    .force_feature(*contact, feature, *lower, *upper, unit)
-                    .map_err(|e| invalid(&item, e.to_string()))?;
+                    .force_feature(*contact, feature, *lower, *upper, unit)?;
                 (f, format!("task {ti} force on {}", c.name))
             }
         };

@@ -199,9 +199,9 @@ fn evaluate_checked(
     value
 }
 
-/// Solves the default scenario with `form` and `torque_limits`, and returns whether it
+/// Solves the default scenario with `form` and `torque_limits`, and asserts that it
 /// converged and verified.
-fn solves_and_verifies(form: EquilibriumForm, torque_limits: bool) -> bool {
+fn assert_solves_and_verifies(form: EquilibriumForm, torque_limits: bool) {
     let mut spec = default_spec();
     spec.settings.equilibrium = form;
     spec.robots[0].torque_limits = torque_limits;
@@ -209,15 +209,14 @@ fn solves_and_verifies(form: EquilibriumForm, torque_limits: bool) -> bool {
     let report = verify(&sol, &VerifyTolerances::default());
     assert!(sol.status.is_converged(), "{form:?}: {}", sol.summary());
     assert!(report.passed(), "{form:?}: {}", report.summary());
-    true
 }
 
 #[test]
 fn both_equilibrium_forms_give_verified_postures() {
-    assert!(solves_and_verifies(EquilibriumForm::GeometricLayer, true));
-    assert!(solves_and_verifies(EquilibriumForm::InverseStatics, true));
+    assert_solves_and_verifies(EquilibriumForm::GeometricLayer, true);
+    assert_solves_and_verifies(EquilibriumForm::InverseStatics, true);
     // Without torque limits the default writes the equilibrium on the geometric layer.
-    assert!(solves_and_verifies(EquilibriumForm::Auto, false));
+    assert_solves_and_verifies(EquilibriumForm::Auto, false);
 }
 
 #[test]

@@ -40,6 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             shape: EnvShape::Plane(ground),
             collision_margin: None,
             ignore: Vec::new(),
+            free: None,
         }],
         ..PostureSpec::default()
     };

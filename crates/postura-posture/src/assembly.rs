@@ -153,7 +153,7 @@ impl PostureSpec {
 
     /// Whether environment object `oi` is the surface of a contact of link `link`'s
     /// rigid body (same kinematic node) of robot `ri`.
-    fn touches(&self, ri: usize, link: usize, oi: usize) -> bool {
+    pub(crate) fn touches(&self, ri: usize, link: usize, oi: usize) -> bool {
         let links = self.robots[ri].model.links();
         self.contacts.iter().any(|c| {
             c.robot == ri
@@ -172,6 +172,8 @@ pub(crate) struct Assembly<'s> {
     pub(crate) force_vars: Vec<VariableId>,
     /// The location variable of each surface contact (`None` for the others).
     pub(crate) surface_vars: Vec<Option<VariableId>>,
+    /// The placement variables (t, R) of each free object (`None` for fixed objects).
+    pub(crate) object_vars: Vec<Option<[VariableId; 2]>>,
 }
 
 impl<'s> Assembly<'s> {
@@ -183,6 +185,7 @@ impl<'s> Assembly<'s> {
             robot_vars: Vec::new(),
             force_vars: Vec::new(),
             surface_vars: Vec::new(),
+            object_vars: Vec::new(),
         }
     }
 
@@ -275,7 +278,16 @@ impl<'s> Assembly<'s> {
                 .iter()
                 .filter(|&&s| spec.contacts[s].robot == c.robot)
                 .count();
-            if supports.contains(&ci) && same_robot_supports > 0 {
+            if let Some(body) = spec.contact_free_object(c).and_then(|o| {
+                let holders = spec.contacts_on(o).len() as f64;
+                spec.environment[o].free.map(|b| (b, holders))
+            }) {
+                // The object's weight shared between the contacts holding it: the
+                // object pushes each robot link down by its share.
+                let (b, holders) = body;
+                let down = b.mass * spec.gravity() / holders / layout.scale;
+                init[..3].copy_from_slice(down.as_slice());
+            } else if supports.contains(&ci) && same_robot_supports > 0 {
                 let up = -model.gravity().normalize();
                 let pts = n / 3;
                 let share = weight / same_robot_supports as f64 / pts as f64 / layout.scale;
@@ -495,7 +507,8 @@ impl<'s> Assembly<'s> {
         let mut pairs = Vec::new();
         let mut lo = Vec::new();
         for (oi, o) in spec.environment.iter().enumerate() {
-            let Some(eps) = o.collision_margin else {
+            // A free object's collisions are written with its placement variables.
+            let (Some(eps), None) = (o.collision_margin, o.free) else {
                 continue;
             };
             for (si, s) in cm.shapes().iter().enumerate() {
@@ -505,12 +518,15 @@ impl<'s> Assembly<'s> {
                 let obs = match &o.shape {
                     EnvShape::Plane(p) => Obstacle::Plane(*p),
                     EnvShape::Solid(w) => Obstacle::Solid(w.clone()),
-                    EnvShape::Surface { .. } => {
-                        return Err(invalid(
-                            format!("object '{}'", o.name),
-                            "a parametric surface has no collision shape (no collision margin)",
-                        ))
-                    }
+                    EnvShape::Surface { .. } => match o.collision_solid() {
+                        Some(w) => Obstacle::Solid(w),
+                        None => {
+                            return Err(invalid(
+                                format!("object '{}'", o.name),
+                                "a segment has no collision shape (no collision margin)",
+                            ))
+                        }
+                    },
                 };
                 pairs.push((si, obs));
                 lo.push(eps);
@@ -685,6 +701,35 @@ impl<'s> Assembly<'s> {
                 self.b
                     .add_cost(f, &[self.force_vars[*contact]])
                     .map_err(pb(&item))?;
+            }
+            CostSpec::ObjectPosition {
+                object,
+                goal,
+                weight,
+            } => {
+                let o = self.graph.object_frame(*object).map_err(|_| {
+                    invalid(
+                        &item,
+                        format!("environment object {object} is not a free object"),
+                    )
+                })?;
+                let world = self.graph.world();
+                let origin = o.origin().coords_in(&world);
+                let ctx = self.graph.context().clone();
+                let expr = match goal {
+                    ObjectGoal::Target(p) => {
+                        (&origin - &ctx.coordinate(*p)).squared_norm() * *weight
+                    }
+                    ObjectGoal::Along(d) => {
+                        let n = d.norm();
+                        if n.is_nan() || n <= 1e-9 {
+                            return Err(invalid(&item, "direction is zero"));
+                        }
+                        origin.dot(ctx.coordinate(*d / n)) * -*weight
+                    }
+                };
+                ctx.add_cost(&mut self.b, &expr, &item)
+                    .map_err(|e| invalid(&item, e.to_string()))?;
             }
         }
         Ok(())

@@ -28,6 +28,8 @@ pub struct PostureProblem {
     pub(crate) force_vars: Vec<VariableId>,
     /// The location variable of each surface contact (`None` for the others).
     pub(crate) surface_vars: Vec<Option<VariableId>>,
+    /// The placement variables (t, R) of each free object (`None` for fixed objects).
+    pub(crate) object_vars: Vec<Option<[VariableId; 2]>>,
 }
 
 impl std::fmt::Debug for PostureProblem {
@@ -118,11 +120,13 @@ impl PostureSpec {
     ) -> Result<PostureProblem, PostureError> {
         let mut spec = self;
         spec.validate_contacts()?;
+        spec.validate_objects()?;
         spec.lower_initial_bases()?;
         spec.start_surface_contacts()?;
         spec.ensure_collision_models()?;
         let mut p = Assembly::new(&spec);
         p.add_robot_variables()?;
+        p.add_object_variables()?;
         p.add_force_variables()?;
         p.add_surface_variables()?;
         for ci in 0..spec.contacts.len() {
@@ -131,6 +135,10 @@ impl PostureSpec {
         }
         for ri in 0..spec.robots.len() {
             p.add_statics(ri)?;
+        }
+        for oi in 0..spec.environment.len() {
+            p.add_object_equilibrium(oi)?;
+            p.add_object_collision(oi)?;
         }
         for ri in 0..spec.robots.len() {
             p.add_self_collision(ri)?;
@@ -148,6 +156,7 @@ impl PostureSpec {
             robot_vars,
             force_vars,
             surface_vars,
+            object_vars,
             ..
         } = p;
         let problem = b.build().map_err(pb("problem"))?;
@@ -169,6 +178,7 @@ impl PostureSpec {
             robot_vars,
             force_vars,
             surface_vars,
+            object_vars,
         })
     }
 

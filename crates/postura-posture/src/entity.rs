@@ -10,8 +10,8 @@
 //! New kinds of entities add variants to [`Entity`] and one arm to
 //! `FeatureGraph::frame`; the contact features are written between frames and do not
 //! change:
-//! - a free object (its pose a variable on R^3 × SO(3)): its frame is a child of the
-//!   World frame whose pose is that variable;
+//! - a free object ([`Entity::Object`], its pose a variable on R^3 × SO(3)): a child of
+//!   the World frame whose pose is that variable ([`crate::objects`]);
 //! - a point moving on a surface ([`Entity::SurfacePoint`]: a contact-location variable
 //!   u_S on R², S² or R, with the frame F(u_S) of the surface at u_S): a child frame
 //!   whose pose is an expression of u_S ([`crate::surfaces`]);
@@ -31,6 +31,11 @@ pub enum Entity {
         robot: usize,
         /// Link index in the robot's model.
         link: usize,
+    },
+    /// A free object of the environment: its frame at its placement variable.
+    Object {
+        /// Index in [`PostureSpec::environment`].
+        object: usize,
     },
     /// The point of a surface contact: the frame F(u) at its location variable u on the
     /// surface (Sec. V-A, eq. 26).

@@ -122,6 +122,8 @@ pub struct FeatureGraph {
     robots: Vec<RobotNodes>,
     /// The frames F(u) of the surface contacts, by contact index.
     surface_points: HashMap<usize, Frame>,
+    /// The frames of the free objects, by environment index.
+    objects: HashMap<usize, Frame>,
     /// The contacts' force variables and where they act, by contact index
     /// ([`crate::wrenches`]).
     pub(crate) forces: HashMap<usize, crate::wrenches::ContactForce>,
@@ -140,6 +142,7 @@ impl FeatureGraph {
             ctx: Context::new(),
             robots: Vec::new(),
             surface_points: HashMap::new(),
+            objects: HashMap::new(),
             forces: HashMap::new(),
         }
     }
@@ -248,6 +251,7 @@ impl FeatureGraph {
         let parent = match r.entity {
             Entity::World => self.ctx.world(),
             Entity::Link { robot, link } => self.link_frame(robot, link)?,
+            Entity::Object { object } => self.object_frame(object)?,
             Entity::SurfacePoint { contact } => {
                 self.surface_points.get(&contact).cloned().ok_or_else(|| {
                     invalid(
@@ -261,6 +265,21 @@ impl FeatureGraph {
             return Ok(parent);
         }
         Ok(parent.child("frame", &self.ctx.transformation(&r.offset)))
+    }
+
+    /// The frame of free object `object` (its pose the object's placement variable).
+    pub fn object_frame(&self, object: usize) -> Result<Frame, PostureError> {
+        self.objects.get(&object).cloned().ok_or_else(|| {
+            invalid(
+                "feature",
+                format!("environment object {object} is not a free object"),
+            )
+        })
+    }
+
+    /// Registers the frame of free object `object` ([`crate::objects`]).
+    pub(crate) fn add_object(&mut self, object: usize, frame: Frame) {
+        self.objects.insert(object, frame);
     }
 
     /// Registers the frame F(u) of surface contact `contact` ([`crate::surfaces`]).

@@ -16,6 +16,7 @@ mod cache;
 pub mod entity;
 pub mod features;
 pub mod functions;
+pub mod objects;
 pub mod problem;
 pub mod scenario;
 pub mod settings;
@@ -23,6 +24,7 @@ pub mod solution;
 pub mod state;
 pub mod surfaces;
 pub mod verify;
+mod verify_object;
 mod verify_surface;
 pub mod wrenches;
 
@@ -32,12 +34,14 @@ pub use entity::{Entity, FrameRef};
 pub use features::{Feature, FeatureGraph};
 pub use functions::Plane;
 pub use problem::{
-    ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, ForceFeature,
-    PostureError, PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel,
+    ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, ForceFeature, FreeBody,
+    ObjectGoal, PostureError, PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel,
 };
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,
 };
 pub use settings::{EquilibriumForm, PostureSettings};
-pub use solution::{ContactWrench, PostureSolution, RobotPosture, SurfaceLocation};
+pub use solution::{
+    ContactWrench, ObjectPlacement, PostureSolution, RobotPosture, SurfaceLocation,
+};
 pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};

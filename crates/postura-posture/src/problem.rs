@@ -110,6 +110,19 @@ pub struct EnvObject {
     /// (robot, link) pairs excluded from collision with this object (besides the links
     /// in contact with it, always excluded).
     pub ignore: Vec<(usize, usize)>,
+    /// A free object (paper Sec. V-A): its placement is a variable on R^3 × SO(3), starting
+    /// from the shape's placement, and it is in static equilibrium under its weight and
+    /// the reactions of the robots' contacts on it. `None`: fixed in the world.
+    pub free: Option<FreeBody>,
+}
+
+/// The inertial data of a free object ([`EnvObject::free`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeBody {
+    /// Mass (kg).
+    pub mass: f64,
+    /// Centre of mass in the object's frame (the frame of its shape's placement).
+    pub center_of_mass: Vector3<f64>,
 }
 
 /// Friction cone model (7).
@@ -318,6 +331,25 @@ pub enum CostSpec {
         /// Weight.
         weight: f64,
     },
+    /// The placement of a free object (paper Sec. VI-C): near a target, or pushed along a
+    /// direction.
+    ObjectPosition {
+        /// Index of the free object in [`PostureSpec::environment`].
+        object: usize,
+        /// The goal.
+        goal: ObjectGoal,
+        /// Weight w.
+        weight: f64,
+    },
+}
+
+/// What an object-placement cost asks of a free object's frame origin O.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectGoal {
+    /// Near a target point p: `w ‖O − p‖²` (m²).
+    Target(Vector3<f64>),
+    /// As far as possible along a unit direction d: `−w d·O` (m).
+    Along(Vector3<f64>),
 }
 
 /// The whole description of a posture problem.

@@ -48,6 +48,19 @@ pub struct SurfaceLocation {
     pub normal_world: Vector3<f64>,
 }
 
+/// The placement of a free object at the solution.
+#[derive(Debug, Clone)]
+pub struct ObjectPlacement {
+    /// Object name.
+    pub name: String,
+    /// Index in the problem's environment.
+    pub object: usize,
+    /// Translation of the object's frame (world).
+    pub translation: Vector3<f64>,
+    /// Rotation quaternion (w, x, y, z) of the object's frame.
+    pub rotation_wxyz: [f64; 4],
+}
+
 /// The posture of a robot at the solution.
 #[derive(Debug, Clone)]
 pub struct RobotPosture {
@@ -84,6 +97,8 @@ pub struct PostureSolution {
     pub robots: Vec<RobotPosture>,
     /// Contacts.
     pub contacts: Vec<ContactWrench>,
+    /// The free objects at their solved placements.
+    pub objects: Vec<ObjectPlacement>,
     /// Largest constraint violation.
     pub max_constraint_violation: f64,
     /// Unscaled KKT residuals (16) at the returned point: stationarity, complementarity
@@ -98,7 +113,8 @@ pub struct PostureSolution {
     /// when the first solve converged).
     pub failed_attempts: Vec<Status>,
     /// The problem it solves (robot models, surfaces, friction, collision models and
-    /// margins, targets): what [`crate::verify()`] checks the solution against.
+    /// margins, targets), its free objects moved to their solved placements: what
+    /// [`crate::verify()`] checks the solution against.
     pub spec: Arc<PostureSpec>,
 }
 
@@ -128,17 +144,23 @@ impl PostureProblem {
             .collect()
     }
 
-    /// The location of surface contact `ci` at the point `x` of the problem.
-    fn surface_location(&self, x: &[f64], ci: usize) -> Option<SurfaceLocation> {
+    /// The location of surface contact `ci` at the point `x` of the problem, on the
+    /// environment of `posed` (the free objects at their placements in `x`).
+    fn surface_location(
+        &self,
+        posed: &PostureSpec,
+        x: &[f64],
+        ci: usize,
+    ) -> Option<SurfaceLocation> {
         let v = (*self.surface_vars.get(ci)?)?;
-        let ContactGeometry::OnSurface { surface, .. } = self.spec.contacts[ci].geometry else {
+        let ContactGeometry::OnSurface { surface, .. } = posed.contacts[ci].geometry else {
             return None;
         };
         let u = self.problem.variable_value(x, v).to_vec();
-        let (s, _) = crate::surfaces::contact_surface(&self.spec, surface).ok()?;
-        let (p, r) = crate::surfaces::location(&self.spec, surface, &u)?;
+        let (s, _) = crate::surfaces::contact_surface(posed, surface).ok()?;
+        let (p, r) = crate::surfaces::location(posed, surface, &u)?;
         Some(SurfaceLocation {
-            object: self.spec.environment[surface].name.clone(),
+            object: posed.environment[surface].name.clone(),
             kind: s.kind_name(),
             u,
             point_world: p,
@@ -146,9 +168,36 @@ impl PostureProblem {
         })
     }
 
-    /// Reads robots' postures and contact wrenches from a solver result.
+    /// The free objects' placements at the point `x` of the problem, and the spec with
+    /// its free objects moved there (the spec itself when it has none).
+    fn posed_objects(&self, x: &[f64]) -> (Vec<ObjectPlacement>, Arc<PostureSpec>) {
+        let mut placements = Vec::new();
+        let mut posed = None::<PostureSpec>;
+        for (oi, ids) in self.object_vars.iter().enumerate() {
+            let Some([t, r]) = ids else { continue };
+            let iso = crate::objects::object_isometry(
+                self.problem.variable_value(x, *t),
+                self.problem.variable_value(x, *r),
+            );
+            let spec = posed.get_or_insert_with(|| (*self.spec).clone());
+            spec.environment[oi].set_placement(&iso);
+            let q = iso.rotation;
+            placements.push(ObjectPlacement {
+                name: spec.environment[oi].name.clone(),
+                object: oi,
+                translation: iso.translation.vector,
+                rotation_wxyz: [q.w, q.i, q.j, q.k],
+            });
+        }
+        let spec = posed.map_or_else(|| Arc::clone(&self.spec), Arc::new);
+        (placements, spec)
+    }
+
+    /// Reads robots' postures, contact wrenches and the free objects' placements from a
+    /// solver result.
     pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
         let x = &r.x;
+        let (objects, posed) = self.posed_objects(x);
         let mut robots = Vec::new();
         let mut configs = Vec::new();
         for (ri, rs) in self.spec.robots.iter().enumerate() {
@@ -227,7 +276,7 @@ impl PostureProblem {
                 ),
                 Support::Bilateral => (None, None),
             };
-            let surface = self.surface_location(x, ci);
+            let surface = self.surface_location(&posed, x, ci);
             if let (Some(n), Some(s)) = (normal.as_mut(), &surface) {
                 // On a curved surface the normal is the one at the solution's location.
                 *n = s.normal_world;
@@ -268,19 +317,16 @@ impl PostureProblem {
             message: r.message.clone(),
             iterations: r.iterations,
             solve_time_s: time,
-            gravity: self
-                .spec
-                .robots
-                .first()
-                .map_or(Vector3::new(0.0, 0.0, -9.81), |r| r.model.gravity()),
+            gravity: self.spec.gravity(),
             robots,
             contacts,
+            objects,
             max_constraint_violation: r.max_violation,
             kkt: r.kkt,
             cost: r.cost,
             worst_constraint: worst,
             failed_attempts: r.failed_attempts.clone(),
-            spec: Arc::clone(&self.spec),
+            spec: posed,
         }
     }
 }
@@ -335,6 +381,10 @@ fn environment_json(objects: &[EnvObject]) -> serde_json::Value {
         j["name"] = json!(o.name);
         if let Some(m) = o.collision_margin {
             j["collision"] = json!(m);
+        }
+        if let Some(b) = o.free {
+            j["mass"] = json!(b.mass);
+            j["center_of_mass"] = v3(&b.center_of_mass);
         }
         j
     });
@@ -429,6 +479,11 @@ impl PostureSolution {
             })
             .collect();
         let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
+        let objects: Vec<Value> = self
+            .objects
+            .iter()
+            .map(|o| json!({"name": o.name, "translation": o.translation.as_slice(), "rotation_wxyz": o.rotation_wxyz}))
+            .collect();
         json!({
             "status": self.status.as_str(),
             "message": self.message,
@@ -438,6 +493,7 @@ impl PostureSolution {
             "gravity_world": self.gravity.as_slice(),
             "robots": robots,
             "contacts": contacts,
+            "objects": objects,
             "max_constraint_violation": finite(self.max_constraint_violation),
             "stationarity": finite(self.kkt.stationarity),
             "complementarity": finite(self.kkt.complementarity),
@@ -505,6 +561,14 @@ impl PostureSolution {
                     r.joints.len()
                 );
             }
+        }
+        for o in &self.objects {
+            let t = o.translation;
+            let _ = writeln!(
+                s,
+                "object {}: at ({:.3}, {:.3}, {:.3}), rotation (w, x, y, z) ({:.3}, {:.3}, {:.3}, {:.3})",
+                o.name, t.x, t.y, t.z, o.rotation_wxyz[0], o.rotation_wxyz[1], o.rotation_wxyz[2], o.rotation_wxyz[3]
+            );
         }
         for c in &self.contacts {
             let f = c.force_world;

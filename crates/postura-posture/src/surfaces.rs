@@ -147,10 +147,13 @@ impl Assembly<'_> {
             let var = ctx
                 .variable(v, &name, m, &x)
                 .map_err(|e| invalid(&item, e.to_string()))?;
-            let sf = ctx.world().child(
-                &spec.environment[*surface].name,
-                &ctx.transformation(&place),
-            );
+            let object = &spec.environment[*surface];
+            // On a free object the surface moves with the object's frame.
+            let (parent, offset) = match object.free.and(object.placement()) {
+                Some(x) => (self.graph.object_frame(*surface)?, x.inverse() * place),
+                None => (ctx.world(), place),
+            };
+            let sf = parent.child(&object.name, &ctx.transformation(&offset));
             let f =
                 surface_frame(&sf, &name, &s, &var).map_err(|e| invalid(&item, e.to_string()))?;
             self.graph.add_surface_point(ci, f);

@@ -13,8 +13,9 @@
 //! a surface, how far a joint is past its limit, how far a force is outside its cone; a
 //! negative value is a slack).
 //!
-//! The checks work on bodies with wrenches ([`equilibrium_checks`]): a robot today, a
-//! free object as soon as the problem has them.
+//! The checks work on bodies with wrenches ([`equilibrium_checks`]): each robot, and each
+//! free object at its solved placement (the solution's problem has its free objects
+//! moved there).
 
 use crate::problem::*;
 use crate::solution::PostureSolution;
@@ -326,6 +327,9 @@ pub fn verify(solution: &PostureSolution, tolerances: &VerifyTolerances) -> Veri
     }
     for ri in 0..spec.robots.len() {
         verify_robot(solution, ri, tolerances, &mut report.checks);
+    }
+    for oi in 0..spec.environment.len() {
+        crate::verify_object::object_checks(solution, oi, tolerances, &mut report.checks);
     }
     report
 }
@@ -1236,11 +1240,23 @@ fn environment_collision(at: &RobotAt<'_>, cm: &CollisionModel, oi: usize, eps: 
                 }
             }
             EnvShape::Surface { .. } => {
-                return Check::failed(
-                    CheckKind::EnvironmentCollision,
-                    subject,
-                    "a parametric surface has no collision shape",
-                )
+                let Some(ws) = o.collision_solid() else {
+                    return Check::failed(
+                        CheckKind::EnvironmentCollision,
+                        subject,
+                        "a segment has no collision shape",
+                    );
+                };
+                match cm.distance_to_world(model, at.data, si, &ws) {
+                    Ok(d) => (d.distance, [d.point_a, d.point_b]),
+                    Err(e) => {
+                        return Check::failed(
+                            CheckKind::EnvironmentCollision,
+                            subject,
+                            e.to_string(),
+                        )
+                    }
+                }
             }
         };
         let v = eps - d;

@@ -13,7 +13,7 @@ use postura_expr::Surface;
 
 /// Distance off the surface (first order for the superellipsoid), the excess past its
 /// edges, and the outward unit normal (`None` on a segment), at `p` in the surface frame.
-fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vector3<f64>>) {
+pub(crate) fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vector3<f64>>) {
     match *s {
         Surface::Plane { half_extents } => {
             let out = half_extents.map_or(f64::NEG_INFINITY, |[a, b]| {

@@ -164,27 +164,61 @@ impl FeatureGraph {
         weight: Vector3<f64>,
         unit: f64,
     ) -> Result<Feature, PostureError> {
+        let com = self.com(robot)?;
+        self.newton_euler(&com, contacts, 1.0, weight, unit)
+    }
+
+    /// The static equilibrium of free object `object` ([`crate::objects`]) under its
+    /// weight `m g` and the reactions of `contacts` (the contacts placed on it): each
+    /// contact's point forces f on the robot act on the object as −f at the same points,
+    /// so `(m g − Σ f) / unit = 0` and `(−Σ (P − G) × f − Σ couples) / unit = 0` about its
+    /// centre of mass G (`center_of_mass` in the object's frame).
+    pub fn object_equilibrium(
+        &mut self,
+        object: usize,
+        contacts: &[usize],
+        weight: Vector3<f64>,
+        center_of_mass: Vector3<f64>,
+        unit: f64,
+    ) -> Result<Feature, PostureError> {
+        let world = self.world();
+        let g = self
+            .object_frame(object)?
+            .point_at(center_of_mass.into())
+            .express_in(&world);
+        self.newton_euler(&g, contacts, -1.0, weight, unit)
+    }
+
+    /// `(Σ s f + m g) / unit` and `(Σ (P − G) × s f + Σ s couples) / unit` over the point
+    /// forces of `contacts`, with `s = ±1` their sign on the body.
+    fn newton_euler(
+        &mut self,
+        center: &Point,
+        contacts: &[usize],
+        sign: f64,
+        weight: Vector3<f64>,
+        unit: f64,
+    ) -> Result<Feature, PostureError> {
         let world = self.world();
         let ctx = self.context().clone();
-        let com = self.com(robot)?;
         let mut force = ctx.coordinate(weight);
         let mut moment: Option<Coordinate> = None;
+        let mut add_moment = |m: Coordinate| {
+            moment = Some(match moment.take() {
+                None => m,
+                Some(x) => &x + &m,
+            });
+        };
         for &ci in contacts {
             let (forces, couple) = self.point_forces(ci)?;
             for pf in forces {
-                let m = (&pf.point - &com).cross(&pf.force).coords_in(&world);
-                force = &force + &pf.force.coords_in(&world);
-                moment = Some(match moment {
-                    None => m,
-                    Some(x) => &x + &m,
-                });
+                let f = &pf.force.coords_in(&world) * sign;
+                let m = (&pf.point - center).coords_in(&world).cross(&f);
+                force = &force + &f;
+                add_moment(m);
             }
             if let Some(c) = couple {
-                let c = c.coords_in(&world);
-                moment = Some(match moment {
-                    None => c,
-                    Some(x) => &x + &c,
-                });
+                add_moment(&c.coords_in(&world) * sign);
             }
         }
         let moment = moment.unwrap_or_else(|| ctx.coordinate(Vector3::zeros()));
@@ -199,6 +233,7 @@ impl FeatureGraph {
             upper: vec![0.0; 6],
         })
     }
+
     /// `lower ≤ q ≤ upper` for a quantity q of contact `contact`'s wrench
     /// ([`ForceFeature`]), divided by the force unit `unit` (the magnitude as
     /// `‖f‖² / unit²` within the squared bounds, a negative lower bound counting as 0).

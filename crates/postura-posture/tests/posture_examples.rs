@@ -390,15 +390,19 @@ fn every_example_is_covered() {
     let covered = [
         "anymal_standing.toml",
         "g1_standing.toml",
+        "humanoid_carry_box.toml",
         "humanoid_push.toml",
+        "humanoid_push_box.toml",
         "humanoid_surfaces.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
         "infeasible_two_walls.toml",
         "mjcf_humanoid_reach.toml",
+        "talos_carry_box.toml",
         "talos_four_contacts.toml",
         "talos_table.toml",
     ];
+    // The box examples are tested in tests/free_objects.rs.
     assert_eq!(names, covered, "a new example needs a test");
 }
 

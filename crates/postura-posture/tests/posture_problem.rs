@@ -43,7 +43,10 @@ fn check_problem_derivatives(text: &str) {
             let d = (cp[r] - cm[r]) / (2.0 * h);
             let mut err = (d - jac[(r, j)]).abs() / (1.0 + d.abs());
             let name = problem.constraint_name_of_row(r).unwrap_or("?");
-            if name == "environment collision" {
+            if matches!(
+                name,
+                "environment collision" | "object collision" | "object environment collision"
+            ) {
                 // Box and mesh distances come from parry's GJK/EPA, accurate to ~1e-5 m:
                 // their finite differences are noisier.
                 err /= 20.0;
@@ -68,6 +71,114 @@ fn check_problem_derivatives(text: &str) {
 #[test]
 fn default_problem_derivatives_match_finite_differences() {
     check_problem_derivatives(DEFAULT_SCENARIO);
+}
+
+#[test]
+fn free_object_derivatives_match_finite_differences() {
+    // The humanoid carrying a free box on its surface (location variables on S² of a
+    // moving surface), the box's equilibrium, its collisions with the robot and with a
+    // fixed table, a fixed superellipsoid (its collision hull) and the ground, and both
+    // object-placement costs.
+    let text = r#"
+[[robot]]
+name = "h"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+torque_limits = true
+
+[[object]]
+name = "ground"
+type = "plane"
+point = [0, 0, 0]
+normal = [0, 0, 1]
+collision = 0.01
+
+[[object]]
+name = "table"
+type = "box"
+center = [0.6, 0, 0.3]
+half_extents = [0.1, 0.3, 0.3]
+collision = 0.01
+
+[[object]]
+name = "box"
+type = "superellipsoid"
+center = [0.35, 0, 0.85]
+rotation_wxyz = [0.9, 0.1, 0.2, 0.3]
+half_extents = [0.12, 0.16, 0.1]
+exponents = [4, 6]
+mass = 2.0
+center_of_mass = [0.01, -0.02, 0.03]
+collision = 0.005
+
+[[object]]
+name = "ball"
+type = "sphere"
+center = [0.3, -0.4, 1.0]
+radius = 0.1
+mass = 0.5
+collision = 0.005
+
+[[object]]
+name = "crate"
+type = "superellipsoid"
+center = [0.3, 0.5, 0.4]
+half_extents = [0.1, 0.1, 0.2]
+exponents = [4, 4]
+collision = 0.01
+
+[[contact]]
+name = "lf"
+link = "left_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "rf"
+link = "right_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "lh"
+link = "left_hand"
+type = "surface"
+surface = "box"
+friction = 0.7
+
+[[contact]]
+name = "rh"
+link = "right_hand"
+type = "surface"
+surface = "box"
+friction = 0.7
+cone = "exact"
+
+[[contact]]
+name = "rh_ball"
+link = "right_forearm"
+type = "surface"
+surface = "ball"
+bilateral = true
+wrench = "wrench"
+
+[[cost]]
+type = "object_position"
+object = "box"
+position = [0.3, 0.1, 0.9]
+weight = 3.0
+
+[[cost]]
+type = "object_position"
+object = "ball"
+direction = [1, 1, 0]
+weight = 2.0
+"#;
+    check_problem_derivatives(text);
 }
 
 #[test]
@@ -284,6 +395,7 @@ fn rust_builder_api_solves_a_two_foot_posture() {
         shape: EnvShape::Plane(ground),
         collision_margin: None,
         ignore: vec![],
+        free: None,
     });
     for link in ["left_sole", "right_sole"] {
         spec.contacts.push(ContactSpec {
@@ -619,13 +731,14 @@ fn surface_contact_errors_name_file_line_and_field() {
         e.contains("contact[0] 'c'.bilateral") && e.contains("segment"),
         "{e}"
     );
-    // Bad superellipsoid exponents, and a collision margin on a contact-only surface.
+    // Bad superellipsoid exponents, and a collision margin on a segment (a contact-only
+    // surface; closed surfaces collide through the hull of their points).
     let e = error_of(&format!("{base}[[object]]\nname = \"s\"\ntype = \"superellipsoid\"\ncenter = [0, 0, 0]\nhalf_extents = [1, 1, 1]\nexponents = [1, 4]\n"));
     assert!(
         e.starts_with("s.toml:13:") && e.contains("object[1] 's'.exponents"),
         "{e}"
     );
-    let e = error_of(&format!("{base}[[object]]\nname = \"s\"\ntype = \"cylinder\"\na = [0, 0, 0]\nb = [0, 0, 1]\nradius = 0.1\ncollision = 0.01\n"));
+    let e = error_of(&format!("{base}[[object]]\nname = \"s\"\ntype = \"segment\"\na = [0, 0, 0]\nb = [0, 0, 1]\ncollision = 0.01\n"));
     assert!(
         e.contains("object[1] 's'.collision") && e.contains("contact surface only"),
         "{e}"

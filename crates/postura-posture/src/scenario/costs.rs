@@ -1,10 +1,10 @@
 //! `[[cost]]`: the terms of the cost — distance to a reference posture (`posture`),
 //! contact forces (`forces`), joint torques (`torques`), a desired contact force
-//! (`desired_force`).
+//! (`desired_force`), the placement of a free object (`object_position`).
 
 use super::toml_types::CostToml;
 use super::{robot_index, v, Ctx, ScenarioError};
-use crate::problem::{CostSpec, PostureSpec};
+use crate::problem::{CostSpec, ObjectGoal, PostureSpec};
 
 /// The keys each cost type reads besides `type` (docs/scenario.md).
 pub(super) const KEYS: super::KeysByType = &[
@@ -17,6 +17,10 @@ pub(super) const KEYS: super::KeysByType = &[
     (
         &["desired_force"],
         &["weight", "contact", "direction", "value"],
+    ),
+    (
+        &["object_position"],
+        &["weight", "object", "position", "direction"],
     ),
 ];
 
@@ -40,10 +44,11 @@ pub(super) fn parse_cost(
             weight: c.weight,
         }),
         "desired_force" => desired_force_cost(ctx, &f, c, spec),
+        "object_position" => object_position_cost(ctx, &f, c, spec),
         other => ctx.err(
             at,
             format!("{f}.type"),
-            format!("unknown cost type '{other}' (posture, forces, torques, desired_force)"),
+            format!("unknown cost type '{other}' (posture, forces, torques, desired_force, object_position)"),
         ),
     }
 }
@@ -115,6 +120,66 @@ fn desired_force_cost(
         contact: k,
         direction: v(d),
         value: val,
+        weight: c.weight,
+    })
+}
+
+/// `object_position`: a free object's frame origin near `position` (m²), or pushed as far
+/// as possible along `direction` (m); exactly one of the two.
+fn object_position_cost(
+    ctx: &Ctx<'_>,
+    f: &str,
+    c: &CostToml,
+    spec: &PostureSpec,
+) -> Result<CostSpec, ScenarioError> {
+    let at = c.kind.span().start;
+    let Some(name) = &c.object else {
+        return ctx.err(
+            at,
+            format!("{f}.object"),
+            "required (the name of a free object)",
+        );
+    };
+    let Some(k) = spec
+        .environment
+        .iter()
+        .position(|o| &o.name == name.get_ref())
+    else {
+        return ctx.err(
+            name.span().start,
+            format!("{f}.object"),
+            format!("unknown object '{}'", name.get_ref()),
+        );
+    };
+    if spec.environment[k].free.is_none() {
+        return ctx.err(
+            name.span().start,
+            format!("{f}.object"),
+            format!(
+                "object '{}' is fixed (give it a mass to make it free)",
+                name.get_ref()
+            ),
+        );
+    }
+    let finite = |a: [f64; 3]| a.iter().all(|x| x.is_finite());
+    let goal = match (c.position, c.direction) {
+        (Some(p), None) if finite(p) => ObjectGoal::Target(v(p)),
+        (None, Some(d)) if finite(d) && v(d).norm() > 1e-9 => ObjectGoal::Along(v(d)),
+        (Some(_), None) => return ctx.err(at, format!("{f}.position"), "must be finite"),
+        (None, Some(_)) => {
+            return ctx.err(at, format!("{f}.direction"), "must be finite and non-zero")
+        }
+        _ => {
+            return ctx.err(
+                at,
+                format!("{f}.position"),
+                "give either a target position or a direction to push along",
+            )
+        }
+    };
+    Ok(CostSpec::ObjectPosition {
+        object: k,
+        goal,
         weight: c.weight,
     })
 }

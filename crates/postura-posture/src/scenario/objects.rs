@@ -5,7 +5,7 @@
 use super::toml_types::ObjectToml;
 use super::{quat, v, Ctx, ScenarioError};
 use crate::functions::Plane;
-use crate::problem::{EnvObject, EnvShape, RobotSpec};
+use crate::problem::{EnvObject, EnvShape, FreeBody, RobotSpec};
 use nalgebra::{Matrix3, Vector3};
 use postura_robot::{ConvexShape, WorldShape};
 
@@ -94,10 +94,10 @@ pub(super) fn parse_object(
             solid(shape, center)
         }
         "superellipsoid" | "cylinder" | "segment" => {
-            if o.collision.is_some() {
+            if o.collision.is_some() && o.kind.get_ref() == "segment" {
                 return obj.err(
                     "collision",
-                    format!("a {} is a contact surface only (no collision shape); add a box, sphere, capsule or mesh object for collision", o.kind.get_ref()),
+                    "a segment is a contact surface only (no collision shape); add a capsule object for collision",
                 );
             }
             parametric(&obj, rotation)?
@@ -118,6 +118,7 @@ pub(super) fn parse_object(
             );
         }
     }
+    let free = free_body(&obj)?;
     if environment.iter().any(|x| &x.name == o.name.get_ref()) {
         return ctx.err(
             o.name.span().start,
@@ -130,7 +131,42 @@ pub(super) fn parse_object(
         shape,
         collision_margin: o.collision,
         ignore,
+        free,
     })
+}
+
+/// The free body of an object with a `mass` (its placement then a variable), with its
+/// centre of mass in the object's frame (default: the frame's origin).
+fn free_body(obj: &Obj<'_>) -> Result<Option<FreeBody>, ScenarioError> {
+    let o = obj.o;
+    let Some(mass) = o.mass else {
+        if o.center_of_mass.is_some() {
+            return obj.err(
+                "center_of_mass",
+                "applies to a free object only (give its mass)",
+            );
+        }
+        return Ok(None);
+    };
+    let kind = o.kind.get_ref().as_str();
+    if matches!(kind, "plane" | "segment") {
+        return obj.err(
+            "mass",
+            format!("a {kind} cannot be a free object (box, sphere, capsule, mesh, superellipsoid and cylinder can)"),
+        );
+    }
+    if !(mass.is_finite() && mass > 0.0) {
+        return obj.err("mass", format!("must be positive and finite, got {mass}"));
+    }
+    let center_of_mass = match o.center_of_mass {
+        Some(c) if c.iter().all(|x| x.is_finite()) => v(c),
+        Some(_) => return obj.err("center_of_mass", "must be finite"),
+        None => Vector3::zeros(),
+    };
+    Ok(Some(FreeBody {
+        mass,
+        center_of_mass,
+    }))
 }
 
 /// The first shape field given to an object whose type does not take it (such a field

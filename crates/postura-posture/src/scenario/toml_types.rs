@@ -103,6 +103,8 @@ pub(super) struct ObjectToml {
     pub(super) file: Option<Spanned<String>>,
     pub(super) exponents: Option<[f64; 2]>,
     pub(super) collision: Option<f64>,
+    pub(super) mass: Option<f64>,
+    pub(super) center_of_mass: Option<[f64; 3]>,
     #[serde(default)]
     pub(super) ignore_links: Vec<Spanned<String>>,
 }
@@ -167,6 +169,8 @@ pub(super) struct CostToml {
     pub(super) contact: Option<Spanned<String>>,
     pub(super) direction: Option<[f64; 3]>,
     pub(super) value: Option<f64>,
+    pub(super) object: Option<Spanned<String>>,
+    pub(super) position: Option<[f64; 3]>,
 }
 
 fn one() -> f64 {

@@ -133,3 +133,17 @@ def test_talos_four_contacts(repo, shared):
     assert sol.converged
     grip = [c for c in sol.contacts if c["name"] == "left_gripper"][0]
     np.testing.assert_allclose(grip["point_world"], [0.32, 0.4, 0.92], atol=1e-6)
+
+
+def test_a_carried_box_is_in_the_result(repo):
+    sol = postura.solve(postura.Scenario(str(repo / "examples" / "humanoid_carry_box.toml")))
+    assert sol.converged and sol.verification["verified"]
+    (box,) = sol.objects
+    assert box["name"] == "box"
+    assert np.linalg.norm(box["translation"] - [0.35, 0.0, 0.85]) < 0.02
+    assert abs(np.linalg.norm(box["rotation_wxyz"]) - 1.0) < 1e-12
+    # The hands' forces on the robot are the box's reactions: with its weight they cancel.
+    hands = [c for c in sol.contacts if c["name"].endswith("hand")]
+    total = sum(c["force_world"] for c in hands)
+    assert np.allclose(total, [0.0, 0.0, -2.0 * 9.81], atol=1e-6)
+    assert sol.to_dict()["objects"][0]["name"] == "box"

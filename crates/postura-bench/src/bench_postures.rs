@@ -890,6 +890,7 @@ pub fn problem_spec(
             initial: q_rand.to_vec(),
             initial_base_given: true,
             torque_limits: opts.torque_limits,
+            torque_bounds: Vec::new(),
             self_collision: Some(SELF_COLLISION_MARGIN),
             self_collision_activation: opts.self_collision_activation,
             collision: Some(Arc::clone(&robot.collision)),

@@ -31,6 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             initial: initial.clone(),
             initial_base_given: false,
             torque_limits: true,
+            torque_bounds: Vec::new(),
             self_collision: Some(0.005),
             self_collision_activation: None,
             collision: None,

@@ -351,6 +351,10 @@ impl<'s> Assembly<'s> {
                 let f = features::frame_target(&fc, &fs, [true; 3], rotation.is_some())?;
                 (f, format!("{} fixed contact", c.name))
             }
+            ContactGeometry::OnRobot { orientation, .. } => {
+                let f = features::frame_target(&fc, &fs, [true; 3], *orientation)?;
+                (f, format!("{} contact between robots", c.name))
+            }
             ContactGeometry::OnSurface { .. } => unreachable!("handled above"),
         };
         self.graph.add_constraint(&mut self.b, &feature, &name)
@@ -362,6 +366,9 @@ impl<'s> Assembly<'s> {
     pub(crate) fn add_friction(&mut self, ci: usize) -> Result<(), PostureError> {
         let spec = self.spec;
         let c = &spec.contacts[ci];
+        if let ContactGeometry::OnRobot { .. } = c.geometry {
+            return self.add_robot_contact_forces(ci);
+        }
         let Support::Unilateral { normal, friction } = c.support else {
             return Ok(());
         };
@@ -421,7 +428,10 @@ impl<'s> Assembly<'s> {
                 .filter(|&ci| spec.contacts[ci].robot == ri)
                 .collect();
             let weight = rs.model.total_mass() * rs.model.gravity();
-            let feature = self.graph.equilibrium(ri, &contacts, weight, unit)?;
+            let reactions = spec.reactions_on(ri);
+            let feature = self
+                .graph
+                .equilibrium(ri, &contacts, &reactions, weight, unit)?;
             let name = format!("{} equilibrium", rs.name);
             self.graph.add_constraint(&mut self.b, &feature, &name)?;
             if !rs.torque_limits {
@@ -429,7 +439,7 @@ impl<'s> Assembly<'s> {
             }
         }
         let rv = &self.robot_vars[ri];
-        let (layouts, args) = spec.robot_wrench_args(ri, rv, &self.force_vars);
+        let (layouts, args) = spec.robot_wrench_args(ri, rv, &self.force_vars, &self.surface_vars);
         let f = Statics::new(
             format!("{} statics", rs.name),
             rv.state.clone(),
@@ -447,6 +457,16 @@ impl<'s> Assembly<'s> {
                 let e = if *e > 0.0 { *e } else { f64::INFINITY };
                 lo[base + j] = -e / unit;
                 hi[base + j] = e / unit;
+            }
+            for &(j, l, h) in &rs.torque_bounds {
+                if j >= rs.model.nq() {
+                    return Err(invalid(
+                        &item,
+                        format!("torque bound on joint index {j} out of range"),
+                    ));
+                }
+                lo[base + j] = l / unit;
+                hi[base + j] = h / unit;
             }
         }
         self.b
@@ -668,7 +688,8 @@ impl<'s> Assembly<'s> {
             CostSpec::Torques { robot, weight } => {
                 spec.check_robot(&item, *robot)?;
                 let rv = &self.robot_vars[*robot];
-                let (layouts, args) = spec.robot_wrench_args(*robot, rv, &self.force_vars);
+                let (layouts, args) =
+                    spec.robot_wrench_args(*robot, rv, &self.force_vars, &self.surface_vars);
                 let scale: Vec<f64> = spec.robots[*robot]
                     .model
                     .effort_limits()

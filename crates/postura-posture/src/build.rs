@@ -72,18 +72,21 @@ impl PostureSpec {
                 points: cs.iter().map(|k| p + r * k).collect(),
                 with_couple: false,
                 scale: self.force_unit(c.robot),
+                slide: None,
             },
             WrenchModel::Force => WrenchLayout {
                 link: c.link,
                 points: vec![p],
                 with_couple: false,
                 scale: self.force_unit(c.robot),
+                slide: None,
             },
             WrenchModel::Wrench => WrenchLayout {
                 link: c.link,
                 points: vec![p],
                 with_couple: true,
                 scale: self.force_unit(c.robot),
+                slide: None,
             },
         }
     }
@@ -123,12 +126,16 @@ impl PostureSpec {
         spec.validate_objects()?;
         spec.lower_initial_bases()?;
         spec.start_surface_contacts()?;
+        spec.start_robot_contacts()?;
         spec.ensure_collision_models()?;
         let mut p = Assembly::new(&spec);
         p.add_robot_variables()?;
         p.add_object_variables()?;
         p.add_force_variables()?;
         p.add_surface_variables()?;
+        for ci in 0..spec.contacts.len() {
+            p.add_slide_variable(ci)?;
+        }
         for ci in 0..spec.contacts.len() {
             p.add_contact_geometry(ci)?;
             p.add_friction(ci)?;
@@ -143,6 +150,9 @@ impl PostureSpec {
         for ri in 0..spec.robots.len() {
             p.add_self_collision(ri)?;
             p.add_environment_collision(ri)?;
+            for rj in ri + 1..spec.robots.len() {
+                p.add_robot_robot_collision(ri, rj)?;
+            }
         }
         for ti in 0..spec.tasks.len() {
             p.add_task(ti)?;
@@ -182,11 +192,16 @@ impl PostureSpec {
         })
     }
 
+    /// The wrench layouts acting on robot `ri` and the statics' arguments: the robot's
+    /// variables, then each layout's force variable (and a sliding reaction's location
+    /// variable): its own contacts, then the reactions of the contacts of other robots
+    /// on it ([`crate::interaction`]).
     pub(crate) fn robot_wrench_args(
         &self,
         ri: usize,
         rv: &RobotVars,
         force_vars: &[VariableId],
+        surface_vars: &[Option<VariableId>],
     ) -> (Vec<WrenchLayout>, Vec<VariableId>) {
         let mut layouts = Vec::new();
         let mut args = rv.vars.clone();
@@ -194,6 +209,19 @@ impl PostureSpec {
             if c.robot == ri {
                 layouts.push(self.wrench_layout(c));
                 args.push(force_vars[ci]);
+            }
+        }
+        for ci in self.reactions_on(ri) {
+            let c = &self.contacts[ci];
+            if let Some(l) = self.reaction_layout(c) {
+                let slide = l.slide.is_some();
+                layouts.push(l);
+                args.push(force_vars[ci]);
+                if slide {
+                    if let Some(Some(v)) = surface_vars.get(ci) {
+                        args.push(*v);
+                    }
+                }
             }
         }
         (layouts, args)

@@ -107,7 +107,14 @@ pub fn contact_frames(
         ContactGeometry::Fixed { position, rotation } => {
             FrameRef::in_world(&rotation.unwrap_or_else(Matrix3::identity), position)
         }
-        ContactGeometry::OnSurface { .. } => {
+        ContactGeometry::OnRobot {
+            robot,
+            link,
+            frame,
+            slide: None,
+            ..
+        } => FrameRef::on_link(*robot, *link, frame),
+        ContactGeometry::OnSurface { .. } | ContactGeometry::OnRobot { .. } => {
             let contact = spec
                 .contacts
                 .iter()

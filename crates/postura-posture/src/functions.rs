@@ -100,8 +100,13 @@ pub struct WrenchLayout {
     /// Whether the variable is a force and a couple (R^6) at `points[0]`.
     pub with_couple: bool,
     /// Force unit s: the variable holds forces (and couples) divided by s (N), so that
-    /// force variables have typical magnitudes of order 1 like the joints.
+    /// force variables have typical magnitudes of order 1 like the joints. A negative s
+    /// applies the opposite forces (the reaction of a contact between two robots).
     pub scale: f64,
+    /// A sliding application point: the points move by σ·`dir` (link frame) with σ a
+    /// contact-location variable (R, one number), the argument right after the force
+    /// variable.
+    pub slide: Option<Vector3<f64>>,
 }
 
 impl WrenchLayout {
@@ -157,11 +162,24 @@ impl StaticsCore {
         }
     }
 
-    /// Fills the wrenches from the force arguments.
+    /// Fills the wrenches from the force (and sliding location) arguments.
     fn load(&mut self, args: &Args<'_>) {
         let mut w = 0;
-        for (i, l) in self.layouts.iter().enumerate() {
-            let f = args.get(self.nra + i);
+        let mut a = self.nra;
+        for l in &self.layouts {
+            let f = args.get(a);
+            a += 1;
+            let shift = match l.slide {
+                Some(dir) => {
+                    a += 1;
+                    dir * args.get(a - 1)[0]
+                }
+                None => Vector3::zeros(),
+            };
+            let n = if l.with_couple { 1 } else { l.points.len() };
+            for k in 0..n {
+                self.wrenches[w + k].point = l.points[k] + shift;
+            }
             if l.with_couple {
                 self.wrenches[w].force = l.scale * v3(&f[0..3]);
                 self.wrenches[w].couple = l.scale * v3(&f[3..6]);
@@ -215,7 +233,9 @@ impl StaticsCore {
         let mut col = nv;
         let mut w = 0;
         for l in &self.layouts {
+            let row_scale = scale;
             let scale = scale * l.scale;
+            let first = w;
             if l.with_couple {
                 for i in 0..6 {
                     out[(row_dst, col + i)] +=
@@ -232,6 +252,17 @@ impl StaticsCore {
                     col += 3;
                     w += 1;
                 }
+            }
+            if let Some(dir) = l.slide {
+                // dτ/dσ = Σ over the layout's points of dτ/dp · dir (the point columns).
+                let mut d = 0.0;
+                for e in first..w {
+                    for i in 0..3 {
+                        d += self.dw[(row_src, WRENCH_DERIVATIVE_COLUMNS * e + 6 + i)] * dir[i];
+                    }
+                }
+                out[(row_dst, col)] += row_scale * d;
+                col += 1;
             }
         }
     }

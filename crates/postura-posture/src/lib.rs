@@ -16,6 +16,7 @@ mod cache;
 pub mod entity;
 pub mod features;
 pub mod functions;
+pub mod interaction;
 pub mod objects;
 pub mod problem;
 pub mod scenario;
@@ -25,6 +26,7 @@ pub mod state;
 pub mod surfaces;
 pub mod verify;
 mod verify_object;
+mod verify_robots;
 mod verify_surface;
 pub mod wrenches;
 

@@ -117,7 +117,7 @@ impl PostureSpec {
             ContactGeometry::Planar { surface }
             | ContactGeometry::PointOnPlane { surface }
             | ContactGeometry::OnSurface { surface, .. } => Some(surface),
-            ContactGeometry::Fixed { .. } => None,
+            ContactGeometry::Fixed { .. } | ContactGeometry::OnRobot { .. } => None,
         }
     }
 

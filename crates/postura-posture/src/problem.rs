@@ -69,6 +69,10 @@ pub struct RobotSpec {
     pub initial_base_given: bool,
     /// Torque limits (3) from the effort limits.
     pub torque_limits: bool,
+    /// Torque bounds `(joint, lower, upper)` (N·m, or N for a prismatic joint) that
+    /// replace the effort limits ±e of those joints when `torque_limits` is on; equal
+    /// bounds impose a torque (e.g. a lever that must be held at 20 N·m).
+    pub torque_bounds: Vec<(usize, f64, f64)>,
     /// Self-collision (4) with this threshold ε.
     pub self_collision: Option<f64>,
     /// Keep only the self-collision pairs closer than this at the initial posture
@@ -174,6 +178,24 @@ pub enum ContactGeometry {
         /// Starting value of u (`None`: the parameter nearest the contact frame's origin
         /// in the initial posture).
         start: Option<Vec<f64>>,
+    },
+    /// The contact frame C at a frame D on a link of another robot (Sec. V-B, robots in
+    /// contact with each other): C's origin at D's origin (or, with `slide`, anywhere on
+    /// D's x axis within ±`slide` of it: a contact-location variable s, and the force kept
+    /// orthogonal to that axis), and with `orientation` C's axes along D's. The contact's
+    /// wrench acts on the robot of C; the other robot receives its opposite at the same
+    /// points.
+    OnRobot {
+        /// Index of the other robot.
+        robot: usize,
+        /// Link index in the other robot's model.
+        link: usize,
+        /// The frame D in that link: rotation and origin.
+        frame: (Matrix3<f64>, Vector3<f64>),
+        /// Whether C's orientation is D's too.
+        orientation: bool,
+        /// Half length (m) of the segment of D's x axis the contact slides on.
+        slide: Option<f64>,
     },
     /// The contact frame at a world placement (position, and orientation if given).
     Fixed {

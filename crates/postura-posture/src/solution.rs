@@ -281,6 +281,11 @@ impl PostureProblem {
                 // On a curved surface the normal is the one at the solution's location.
                 *n = s.normal_world;
             }
+            if let (Some(n), ContactGeometry::OnRobot { .. }) = (normal.as_mut(), &c.geometry) {
+                // Between robots the normal is the contact frame's z (the other robot's
+                // frame's at a converged solution).
+                *n = lr * c.frame.0.column(2);
+            }
             contacts.push(ContactWrench {
                 name: c.name.clone(),
                 robot: rs.name.clone(),

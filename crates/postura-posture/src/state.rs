@@ -66,12 +66,18 @@ impl RobotState {
     /// Makes `data` hold the forward kinematics of the configuration given by the first
     /// [`robot_arg_count`] arguments; recomputes only when the configuration changed.
     pub fn update(&mut self, args: &Args<'_>) -> Result<(), RobotError> {
+        self.update_from(args, 0)
+    }
+
+    /// Like [`RobotState::update`], with the configuration in the arguments from index
+    /// `first` on (a function of several robots).
+    pub fn update_from(&mut self, args: &Args<'_>, first: usize) -> Result<(), RobotError> {
         let k = robot_arg_count(&self.model);
         let mut same = self.valid;
         if same {
             let mut off = 0;
             for i in 0..k {
-                let a = args.get(i);
+                let a = args.get(first + i);
                 if a != &self.x[off..off + a.len()] {
                     same = false;
                     break;
@@ -84,7 +90,7 @@ impl RobotState {
         }
         let mut off = 0;
         for i in 0..k {
-            let a = args.get(i);
+            let a = args.get(first + i);
             if off + a.len() > self.x.len() {
                 return Err(RobotError::InvalidValue {
                     field: "configuration".into(),

@@ -91,10 +91,15 @@ pub enum CheckKind {
     ContactInBounds,
     /// A planar contact's frame z axis along the surface normal (angle).
     ContactOrientation,
-    /// A fixed contact's frame origin at its target position.
+    /// A fixed contact's frame origin at its target position (or a contact between
+    /// robots: at the other robot's frame, or on its sliding axis).
     ContactPosition,
     /// A fixed contact's frame rotation against its target (true rotation angle).
     ContactRotation,
+    /// A sliding contact's force along the axis it slides on (which must vanish).
+    ContactSlidingForce,
+    /// Collision between two robots' shapes.
+    RobotCollision,
     /// A frame task's position on its selected axes.
     TaskPosition,
     /// A frame task's rotation against its target (true rotation angle).
@@ -130,6 +135,8 @@ impl CheckKind {
             CheckKind::ContactOrientation => "contact_orientation",
             CheckKind::ContactPosition => "contact_position",
             CheckKind::ContactRotation => "contact_rotation",
+            CheckKind::ContactSlidingForce => "contact_sliding_force",
+            CheckKind::RobotCollision => "robot_collision",
             CheckKind::TaskPosition => "task_position",
             CheckKind::TaskRotation => "task_rotation",
             CheckKind::TaskCom => "task_com",
@@ -331,19 +338,28 @@ pub fn verify(solution: &PostureSolution, tolerances: &VerifyTolerances) -> Veri
     for oi in 0..spec.environment.len() {
         crate::verify_object::object_checks(solution, oi, tolerances, &mut report.checks);
     }
+    for a in 0..spec.robots.len() {
+        for b in a + 1..spec.robots.len() {
+            report
+                .checks
+                .extend(crate::verify_robots::robot_collision_check(
+                    solution, a, b, tolerances,
+                ));
+        }
+    }
     report
 }
 
 /// A contact of a body, recomputed at the solution: its frame in world and its point
 /// forces (or force and couple) at their world points.
-struct ContactState {
-    origin: Vector3<f64>,
-    rotation: Matrix3<f64>,
+pub(crate) struct ContactState {
+    pub(crate) origin: Vector3<f64>,
+    pub(crate) rotation: Matrix3<f64>,
     /// (world point, force) per corner, or the single force at the origin.
-    forces: Vec<(Vector3<f64>, Vector3<f64>)>,
-    couple: Vector3<f64>,
+    pub(crate) forces: Vec<(Vector3<f64>, Vector3<f64>)>,
+    pub(crate) couple: Vector3<f64>,
     /// The reported location of a surface contact.
-    surface: Option<crate::solution::SurfaceLocation>,
+    pub(crate) surface: Option<crate::solution::SurfaceLocation>,
 }
 
 fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &mut Vec<Check>) {
@@ -374,17 +390,38 @@ fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &
         "",
     ));
     out.push(joint_limits(model, x, &subject, tol));
-    let mut states = Vec::new();
+    // (contact index, link it acts on, state).
+    let mut states: Vec<(usize, usize, ContactState)> = Vec::new();
     for (ci, c) in spec.contacts.iter().enumerate() {
         if c.robot != ri {
             continue;
         }
         match contact_state(sol, ci, model, &data, tol, out) {
             Some(s) => {
-                contact_checks(spec, c, &s, tol, out);
-                states.push((c, s));
+                contact_checks(sol, c, &s, tol, out);
+                states.push((ci, c.link, s));
             }
             None => return,
+        }
+    }
+    // The reactions of other robots' contacts on this one: their point forces, at the
+    // points their own kinematics puts them, with the opposite sign.
+    let own = states.len();
+    for ci in spec.reactions_on(ri) {
+        let c = &spec.contacts[ci];
+        let ContactGeometry::OnRobot { link, .. } = c.geometry else {
+            continue;
+        };
+        match crate::verify_robots::reaction_state(sol, ci, tol) {
+            Ok(s) => states.push((ci, link, s)),
+            Err(e) => {
+                out.push(Check::failed(
+                    CheckKind::ContactReport,
+                    format!("contact '{}'", c.name),
+                    e,
+                ));
+                return;
+            }
         }
     }
     let com = match model.center_of_mass(&mut data) {
@@ -401,7 +438,7 @@ fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &
     if model.is_free_flyer() {
         let wrenches: Vec<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> = states
             .iter()
-            .flat_map(|(_, s)| {
+            .flat_map(|(_, _, s)| {
                 let couple = s.couple;
                 s.forces.iter().enumerate().map(move |(k, (p, f))| {
                     (*p, *f, if k == 0 { couple } else { Vector3::zeros() })
@@ -418,10 +455,10 @@ fn verify_robot(sol: &PostureSolution, ri: usize, tol: &VerifyTolerances, out: &
         ));
     }
     if rs.torque_limits {
-        out.push(torque_limits(model, &mut data, &states, &subject, tol));
+        out.push(torque_limits(rs, &mut data, &states, &subject, tol));
     }
     let weight = (model.total_mass() * model.gravity().norm()).max(1.0);
-    force_task_checks(spec, &states, weight, tol, out);
+    force_task_checks(spec, &states[..own], weight, tol, out);
     let at = RobotAt {
         spec,
         robot: ri,
@@ -498,7 +535,7 @@ fn vector_angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
     a.cross(b).norm().atan2(a.dot(b))
 }
 
-fn contact_state(
+pub(crate) fn contact_state(
     sol: &PostureSolution,
     ci: usize,
     model: &Model,
@@ -657,16 +694,20 @@ fn plane_checks(
 }
 
 fn contact_checks(
-    spec: &PostureSpec,
+    sol: &PostureSolution,
     c: &ContactSpec,
     s: &ContactState,
     tol: &VerifyTolerances,
     out: &mut Vec<Check>,
 ) {
+    let spec = &*sol.spec;
     let subject = format!("contact '{}'", c.name);
     let corners = matches!(c.wrench, WrenchModel::Corners(_));
     let mut surface_normal = None;
     match &c.geometry {
+        ContactGeometry::OnRobot { .. } => {
+            surface_normal = crate::verify_robots::robot_contact_checks(sol, c, s, tol, out);
+        }
         ContactGeometry::OnSurface { surface, .. } => {
             let z = s.rotation.column(2).into_owned();
             let rep = s.surface.as_ref();
@@ -823,17 +864,18 @@ pub fn equilibrium_checks(
 }
 
 fn torque_limits(
-    model: &Model,
+    rs: &RobotSpec,
     data: &mut Data,
-    states: &[(&ContactSpec, ContactState)],
+    states: &[(usize, usize, ContactState)],
     subject: &str,
     tol: &VerifyTolerances,
 ) -> Check {
+    let model = &*rs.model;
     let mut wrenches = Vec::new();
-    for (c, s) in states {
+    for (_, link, s) in states {
         for (k, (p, f)) in s.forces.iter().enumerate() {
             let couple = if k == 0 { s.couple } else { Vector3::zeros() };
-            match ExternalWrench::from_world_point(model, data, c.link, *p, *f, couple) {
+            match ExternalWrench::from_world_point(model, data, *link, *p, *f, couple) {
                 Ok(w) => wrenches.push(w),
                 Err(e) => return Check::failed(CheckKind::TorqueLimits, subject, e.to_string()),
             }
@@ -847,12 +889,20 @@ fn torque_limits(
     // Worst by the excess over each joint's own tolerance; effort ≤ 0 means no limit.
     let mut best: Option<(f64, f64, f64, String)> = None;
     for (j, info) in model.joints().iter().enumerate() {
-        if info.effort <= 0.0 {
+        let bound = rs.torque_bounds.iter().find(|x| x.0 == j);
+        if info.effort <= 0.0 && bound.is_none() {
             continue;
         }
+        let (lo, hi) = bound.map_or((-info.effort, info.effort), |x| (x.1, x.2));
         let t = tau[b + j];
-        let excess = t.abs() - info.effort;
-        let tj = tol.torque * info.effort;
+        let excess = (lo - t).max(t - hi);
+        // Relative to the effort limit, or to the bounds' size where the URDF has none.
+        let size = if info.effort > 0.0 {
+            info.effort
+        } else {
+            lo.abs().max(hi.abs()).max(1.0)
+        };
+        let tj = tol.torque * size;
         if best
             .as_ref()
             .is_none_or(|w| excess - tj > w.0 || excess.is_nan())
@@ -865,10 +915,7 @@ fn torque_limits(
                 },
                 excess,
                 tj,
-                format!(
-                    "joint '{}' τ = {t:.4} N·m, limit {}",
-                    info.name, info.effort
-                ),
+                format!("joint '{}' τ = {t:.6} N·m, bounds [{lo}, {hi}]", info.name),
             ));
         }
     }
@@ -1002,7 +1049,7 @@ fn task_checks(at: &RobotAt<'_>, ti: usize, t: &TaskSpec, out: &mut Vec<Check>) 
 /// the task's bounds; tolerance `tol.wrench × weight` (N, or N·m).
 fn force_task_checks(
     spec: &PostureSpec,
-    states: &[(&ContactSpec, ContactState)],
+    states: &[(usize, usize, ContactState)],
     weight: f64,
     tol: &VerifyTolerances,
     out: &mut Vec<Check>,
@@ -1017,11 +1064,12 @@ fn force_task_checks(
         else {
             continue;
         };
-        let Some((c, s)) = spec
-            .contacts
-            .get(*contact)
-            .and_then(|c| states.iter().find(|(x, _)| std::ptr::eq(*x, c)))
-        else {
+        let Some((c, s)) = spec.contacts.get(*contact).and_then(|c| {
+            states
+                .iter()
+                .find(|(x, _, _)| x == contact)
+                .map(|(_, _, s)| (c, s))
+        }) else {
             continue;
         };
         let force: Vector3<f64> = s.forces.iter().map(|(_, f)| f).sum();

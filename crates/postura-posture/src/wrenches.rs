@@ -156,16 +156,24 @@ impl FeatureGraph {
     /// The static equilibrium of robot `robot` (paper eq. 6) under its contacts' wrenches
     /// and its weight `m g`, about its centre of mass G, divided by `unit` (N):
     /// `(Σ f + m g) / unit = 0` and `(Σ (P − G) × f + Σ couples) / unit = 0` (World
-    /// coordinates). `contacts` lists the robot's contacts.
+    /// coordinates). `contacts` lists the robot's contacts, `reactions` the contacts of
+    /// other robots on it, whose point forces act on it with the opposite sign (at the
+    /// points of their contact frames, which coincide with its own frames at a solution).
     pub fn equilibrium(
         &mut self,
         robot: usize,
         contacts: &[usize],
+        reactions: &[usize],
         weight: Vector3<f64>,
         unit: f64,
     ) -> Result<Feature, PostureError> {
         let com = self.com(robot)?;
-        self.newton_euler(&com, contacts, 1.0, weight, unit)
+        let signed: Vec<(usize, f64)> = contacts
+            .iter()
+            .map(|&c| (c, 1.0))
+            .chain(reactions.iter().map(|&c| (c, -1.0)))
+            .collect();
+        self.newton_euler(&com, &signed, weight, unit)
     }
 
     /// The static equilibrium of free object `object` ([`crate::objects`]) under its
@@ -186,16 +194,16 @@ impl FeatureGraph {
             .object_frame(object)?
             .point_at(center_of_mass.into())
             .express_in(&world);
-        self.newton_euler(&g, contacts, -1.0, weight, unit)
+        let signed: Vec<(usize, f64)> = contacts.iter().map(|&c| (c, -1.0)).collect();
+        self.newton_euler(&g, &signed, weight, unit)
     }
 
     /// `(Σ s f + m g) / unit` and `(Σ (P − G) × s f + Σ s couples) / unit` over the point
-    /// forces of `contacts`, with `s = ±1` their sign on the body.
+    /// forces of `contacts`, each with its sign `s = ±1` on the body.
     fn newton_euler(
         &mut self,
         center: &Point,
-        contacts: &[usize],
-        sign: f64,
+        contacts: &[(usize, f64)],
         weight: Vector3<f64>,
         unit: f64,
     ) -> Result<Feature, PostureError> {
@@ -209,7 +217,7 @@ impl FeatureGraph {
                 Some(x) => &x + &m,
             });
         };
-        for &ci in contacts {
+        for &(ci, sign) in contacts {
             let (forces, couple) = self.point_forces(ci)?;
             for pf in forces {
                 let f = &pf.force.coords_in(&world) * sign;

@@ -97,7 +97,7 @@ fn equilibrium_rows_match_an_independent_recomputation_and_finite_differences() 
     spec.clone()
         .build_with(|graph, _| {
             let ctx = graph.context().clone();
-            let feature = graph.equilibrium(0, &contacts, weight, unit).unwrap();
+            let feature = graph.equilibrium(0, &contacts, &[], weight, unit).unwrap();
             let mut fun = ctx.to_function(&feature.expr, "equilibrium").unwrap();
             assert_eq!(fun.variables().len(), 3 + sizes.len());
             let value = evaluate_checked(&mut fun, &manifolds, &values);

@@ -391,18 +391,21 @@ fn every_example_is_covered() {
         "anymal_standing.toml",
         "g1_standing.toml",
         "humanoid_carry_box.toml",
+        "humanoid_lever.toml",
         "humanoid_push.toml",
         "humanoid_push_box.toml",
         "humanoid_surfaces.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
+        "humanoids_push_hands.toml",
         "infeasible_two_walls.toml",
         "mjcf_humanoid_reach.toml",
         "talos_carry_box.toml",
         "talos_four_contacts.toml",
         "talos_table.toml",
     ];
-    // The box examples are tested in tests/free_objects.rs.
+    // The box examples are tested in tests/free_objects.rs, the lever and the two
+    // humanoids in tests/robot_contacts.rs.
     assert_eq!(names, covered, "a new example needs a test");
 }
 

@@ -45,7 +45,10 @@ fn check_problem_derivatives(text: &str) {
             let name = problem.constraint_name_of_row(r).unwrap_or("?");
             if matches!(
                 name,
-                "environment collision" | "object collision" | "object environment collision"
+                "environment collision"
+                    | "object collision"
+                    | "object environment collision"
+                    | "robot collision"
             ) {
                 // Box and mesh distances come from parry's GJK/EPA, accurate to ~1e-5 m:
                 // their finite differences are noisier.
@@ -177,6 +180,78 @@ type = "object_position"
 object = "ball"
 direction = [1, 1, 0]
 weight = 2.0
+"#;
+    check_problem_derivatives(text);
+}
+
+#[test]
+fn robot_contact_derivatives_match_finite_differences() {
+    // Two humanoids with a hand-to-hand contact (position and orientation) and a sliding
+    // grip of one on the other's forearm (its reaction at a moving point in the second
+    // robot's inverse statics), the second robot's torque bounds, their collisions, and
+    // both equilibrium forms (the first on the graph: no torque limits).
+    let text = r#"
+[[robot]]
+name = "a"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+torque_limits = false
+self_collision = 0.005
+
+[[robot]]
+name = "b"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+torque_limits = true
+torque_bounds = { right_elbow_joint = [-5, 12] }
+initial_base = { translation = [0.8, 0.1, 0.75], rotation_wxyz = [0.1, 0, 0, 1] }
+
+[[object]]
+name = "ground"
+type = "plane"
+point = [0, 0, 0]
+normal = [0, 0, 1]
+
+[[contact]]
+name = "af"
+robot = "a"
+link = "left_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "bf"
+robot = "b"
+link = "right_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "hands"
+robot = "a"
+link = "right_hand"
+type = "robot"
+other_robot = "b"
+other_link = "left_hand"
+other_frame_rotation_wxyz = [0.9, 0.1, 0.3, 0.2]
+friction = 0.6
+cone = "exact"
+
+[[contact]]
+name = "grip"
+robot = "a"
+link = "left_hand"
+type = "robot"
+other_robot = "b"
+other_link = "right_forearm"
+other_offset = [0.02, 0.01, -0.1]
+orientation = false
+slide = 0.1
+bilateral = true
 "#;
     check_problem_derivatives(text);
 }
@@ -386,6 +461,7 @@ fn rust_builder_api_solves_a_two_foot_posture() {
         initial: initial.clone(),
         initial_base_given: false,
         torque_limits: true,
+        torque_bounds: Vec::new(),
         self_collision: None,
         self_collision_activation: None,
         collision: None,

@@ -224,6 +224,23 @@ impl Solution {
         }
         Ok(l)
     }
+    /// The free objects at their solved placements, as in the result JSON: dicts with
+    /// `name`, numpy arrays `translation` and `rotation_wxyz` (the object frame, world).
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let l = PyList::empty(py);
+        for o in &self.sol.objects {
+            let d = PyDict::new(py);
+            d.set_item("name", &o.name)?;
+            d.set_item(
+                "translation",
+                PyArray1::from_slice(py, o.translation.as_slice()),
+            )?;
+            d.set_item("rotation_wxyz", PyArray1::from_slice(py, &o.rotation_wxyz))?;
+            l.append(d)?;
+        }
+        Ok(l)
+    }
     /// Contact forces by contact name (numpy arrays, world, N).
     #[getter]
     fn contact_forces<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {

@@ -542,6 +542,16 @@ impl CollisionModel {
         )
     }
 
+    /// Shape `i` posed in world at the configuration of `data`.
+    pub fn shape_in_world(&self, model: &Model, data: &Data, i: usize) -> WorldShape {
+        let (rotation, translation) = self.world_pose(model, data, i);
+        WorldShape {
+            shape: self.shapes[i].shape.clone(),
+            rotation,
+            translation,
+        }
+    }
+
     /// Signed distance from shape `i` (a) to a world shape (b).
     pub fn distance_to_world(
         &self,

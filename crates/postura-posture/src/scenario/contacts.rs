@@ -37,6 +37,21 @@ pub(super) const KEYS: super::KeysByType = &[
             &["position", "rotation_wxyz", "bilateral", "normal"],
         ),
     ),
+    (
+        &["robot"],
+        &concat_keys::<18>(
+            &COMMON,
+            &[
+                "other_robot",
+                "other_link",
+                "other_offset",
+                "other_frame_rotation_wxyz",
+                "orientation",
+                "slide",
+                "bilateral",
+            ],
+        ),
+    ),
 ];
 
 /// `a` followed by `b` (N = their lengths' sum), at compile time.
@@ -119,10 +134,11 @@ pub(super) fn parse_contact(
         "point" => point(&cn, &spec.environment, friction)?,
         "fixed" => fixed(&cn, corners, friction, &wrench_kind)?,
         "surface" => on_surface(&cn, spec, corners, friction, &wrench_kind)?,
+        "robot" => on_robot(&cn, spec, ri, corners, friction, &wrench_kind)?,
         other => {
             return cn.err(
                 "type",
-                format!("unknown contact type '{other}' (planar, point, fixed, surface)"),
+                format!("unknown contact type '{other}' (planar, point, fixed, surface, robot)"),
             )
         }
     };
@@ -401,6 +417,103 @@ fn fixed(
         ContactGeometry::Fixed {
             position: v(p),
             rotation: rot,
+        },
+        wrench,
+        support,
+    ))
+}
+
+/// `robot`: the contact frame at the frame `other_offset`/`other_frame_rotation_wxyz` of
+/// link `other_link` of robot `other_robot` (with its orientation unless `orientation =
+/// false`), or anywhere within ±`slide` of it along that frame's x axis. Unilateral with
+/// friction along the contact frame's z unless `bilateral`; one force (corners need no
+/// sliding), or a force and couple with `wrench = "wrench"` (bilateral, no sliding).
+fn on_robot(
+    cn: &Cnt<'_>,
+    spec: &PostureSpec,
+    own: usize,
+    corners: Option<Vec<Vector3<f64>>>,
+    friction: Option<(f64, ConeModel)>,
+    wrench_kind: &Option<(WrenchModel, usize)>,
+) -> Result<Parts, ScenarioError> {
+    let (ctx, c, f) = (cn.ctx, cn.c, &cn.f);
+    let Some(other) = &c.other_robot else {
+        return cn.err("other_robot", "required for a contact between robots");
+    };
+    let ro = robot_index(
+        ctx,
+        &spec.robots,
+        &format!("{f}.other_robot"),
+        &Some(other.clone()),
+        cn.at,
+    )?;
+    if ro == own {
+        return cn.err(
+            "other_robot",
+            "a contact between two links of the same robot is not supported (use its self-collision)",
+        );
+    }
+    let Some(ol) = &c.other_link else {
+        return cn.err("other_link", "required for a contact between robots");
+    };
+    let link = link_index(ctx, &format!("{f}.other_link"), &spec.robots[ro].model, ol)?;
+    let frame = match c.other_frame_rotation_wxyz {
+        Some(q) => match quat(q) {
+            Some(r) => (r, v(c.other_offset.unwrap_or([0.0; 3]))),
+            None => return cn.err("other_frame_rotation_wxyz", "zero quaternion"),
+        },
+        None => (Matrix3::identity(), v(c.other_offset.unwrap_or([0.0; 3]))),
+    };
+    if !frame.1.iter().all(|x| x.is_finite()) {
+        return cn.err("other_offset", "must be finite");
+    }
+    if let Some(h) = c.slide {
+        if !(h.is_finite() && h > 0.0) {
+            return cn.err(
+                "slide",
+                format!("half length must be positive and finite, got {h}"),
+            );
+        }
+        if corners.is_some() {
+            return cn.err(
+                if c.sole.is_some() { "sole" } else { "corners" },
+                "a sliding contact exerts one force",
+            );
+        }
+    }
+    let bilateral = c.bilateral.unwrap_or(false);
+    let wrench = match (wrench_kind, corners) {
+        (Some((WrenchModel::Wrench, _)), _) => {
+            if !bilateral {
+                return cn.err(
+                    "bilateral",
+                    "a force-and-couple contact is bilateral (bilateral = true)",
+                );
+            }
+            if c.slide.is_some() {
+                return cn.err("slide", "a sliding contact exerts one force, not a couple");
+            }
+            WrenchModel::Wrench
+        }
+        (_, Some(cs)) => WrenchModel::Corners(cs),
+        _ => WrenchModel::Force,
+    };
+    let support = if bilateral {
+        Support::Bilateral
+    } else {
+        // Replaced by the other frame's z at the initial posture when the problem is built.
+        Support::Unilateral {
+            normal: Vector3::z(),
+            friction,
+        }
+    };
+    Ok((
+        ContactGeometry::OnRobot {
+            robot: ro,
+            link,
+            frame,
+            orientation: c.orientation.unwrap_or(true),
+            slide: c.slide,
         },
         wrench,
         support,

@@ -57,6 +57,7 @@ pub(super) fn parse_robot(
     } else {
         None
     };
+    let torque_bounds = torque_bounds(ctx, &f, r, &model)?;
     Ok(RobotSpec {
         name: r.name.get_ref().clone(),
         source: r.urdf.get_ref().clone(),
@@ -64,6 +65,7 @@ pub(super) fn parse_robot(
         initial,
         initial_base_given: r.initial_base.is_some(),
         torque_limits: r.torque_limits,
+        torque_bounds,
         self_collision: r.self_collision,
         self_collision_activation: r.self_collision_activation,
         collision,
@@ -181,6 +183,44 @@ fn load_model(
 
 /// The initial configuration: `initial_posture` (default `half_sitting` when the SRDF
 /// has it, else the neutral configuration), then `initial_base` for a free flyer, then
+/// `torque_bounds`: joint name → `[lower, upper]` (N·m), finite with lower ≤ upper,
+/// replacing the joint's effort limits; only with torque limits on.
+fn torque_bounds(
+    ctx: &Ctx<'_>,
+    f: &str,
+    r: &RobotToml,
+    model: &Model,
+) -> Result<Vec<(usize, f64, f64)>, ScenarioError> {
+    let Some(tb) = &r.torque_bounds else {
+        return Ok(Vec::new());
+    };
+    let at = tb.span().start;
+    if !r.torque_limits {
+        return ctx.err(
+            at,
+            format!("{f}.torque_bounds"),
+            "needs torque_limits = true",
+        );
+    }
+    let mut out = Vec::new();
+    for (name, [lo, hi]) in tb.get_ref() {
+        let key = format!("{f}.torque_bounds.{name}");
+        let j = match model.joint_index(name) {
+            Ok(j) => j,
+            Err(_) => return ctx.err(at, key, format!("unknown joint '{name}'")),
+        };
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return ctx.err(
+                at,
+                key,
+                format!("bounds [{lo}, {hi}] must be finite with lower ≤ upper"),
+            );
+        }
+        out.push((j, *lo, *hi));
+    }
+    Ok(out)
+}
+
 /// `initial_joints`.
 fn initial_configuration(
     ctx: &Ctx<'_>,

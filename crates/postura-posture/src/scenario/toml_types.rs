@@ -78,6 +78,7 @@ pub(super) struct RobotToml {
     pub(super) self_collision_activation: Option<f64>,
     pub(super) collision_meshes: Option<Spanned<String>>,
     pub(super) collision_geometry: Option<Spanned<String>>,
+    pub(super) torque_bounds: Option<Spanned<BTreeMap<String, [f64; 2]>>>,
 }
 
 fn yes() -> bool {
@@ -131,6 +132,12 @@ pub(super) struct ContactToml {
     pub(super) rotation_wxyz: Option<[f64; 4]>,
     pub(super) normal: Option<[f64; 3]>,
     pub(super) wrench: Option<Spanned<String>>,
+    pub(super) other_robot: Option<Spanned<String>>,
+    pub(super) other_link: Option<Spanned<String>>,
+    pub(super) other_offset: Option<[f64; 3]>,
+    pub(super) other_frame_rotation_wxyz: Option<[f64; 4]>,
+    pub(super) orientation: Option<bool>,
+    pub(super) slide: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -12,7 +12,7 @@
 //!
 //! Robots keep apart (eq. 4 between robots): every pair of collision shapes of two robots
 //! is at least the larger of their self-collision thresholds apart, except the links in
-//! contact with each other.
+//! contact with each other ([`PostureSpec::robots_touch`]).
 
 use crate::assembly::{pb, Assembly};
 use crate::entity::FrameRef;
@@ -111,6 +111,22 @@ impl PostureSpec {
             with_couple: own.with_couple,
             scale: -own.scale,
             slide: slide.map(|_| r * Vector3::x()),
+        })
+    }
+
+    /// Whether the pair (link `la` of robot `a`, link `lb` of robot `b`) is left out of
+    /// their collision avoidance: a link on the body of, or downstream of, a link in
+    /// contact with the other robot, against the body it touches (a gripper's fingers
+    /// close around the bar it grips).
+    pub fn robots_touch(&self, a: usize, b: usize, la: usize, lb: usize) -> bool {
+        let (ma, mb) = (&self.robots[a].model, &self.robots[b].model);
+        let within = |m: &postura_robot::Model, contact: usize, link: usize| {
+            let (n, x) = (m.links()[contact].node, m.links()[link].node);
+            n <= x && x < m.subtree_end(n)
+        };
+        self.robot_contact_links(a, b).iter().any(|&(ca, cb)| {
+            (within(ma, ca, la) && mb.links()[cb].node == mb.links()[lb].node)
+                || (within(mb, cb, lb) && ma.links()[ca].node == ma.links()[la].node)
         })
     }
 
@@ -240,17 +256,10 @@ impl Assembly<'_> {
             (x, y) => x.unwrap_or(0.0).max(y.unwrap_or(0.0)),
         };
         let item = format!("robots '{}' and '{}' collision", ra.name, rb.name);
-        let touching = spec.robot_contact_links(a, b);
-        let (la, lb) = (ra.model.links(), rb.model.links());
-        let same_body = |x: usize, y: usize| {
-            touching
-                .iter()
-                .any(|&(p, q)| la[p].node == la[x].node && lb[q].node == lb[y].node)
-        };
         let mut pairs = Vec::new();
         for (i, si) in ca.shapes().iter().enumerate() {
             for (j, sj) in cb.shapes().iter().enumerate() {
-                if !same_body(si.link, sj.link) {
+                if !spec.robots_touch(a, b, si.link, sj.link) {
                     pairs.push((i, j));
                 }
             }

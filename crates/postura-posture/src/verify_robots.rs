@@ -141,7 +141,8 @@ pub(crate) fn robot_contact_checks(
 }
 
 /// Collision between robots `a` < `b` (eq. 4 between robots): the smallest distance of
-/// their shape pairs, except the pairs of links in contact with each other, against the
+/// their shape pairs, except the pairs the problem leaves out (links in contact with each
+/// other and the links downstream of them, [`crate::PostureSpec::robots_touch`]), against the
 /// larger of their self-collision thresholds, as in the problem.
 pub(crate) fn robot_collision_check(
     sol: &PostureSolution,
@@ -177,15 +178,11 @@ pub(crate) fn robot_collision_check(
             return Some(Check::failed(CheckKind::RobotCollision, subject, e))
         }
     };
-    let touching = spec.robot_contact_links(a, b);
     let (la, lb) = (ra.model.links(), rb.model.links());
     let mut worst: Option<(f64, String, [Vector3<f64>; 2])> = None;
     for (i, si) in ca.shapes().iter().enumerate() {
         for (j, sj) in cb.shapes().iter().enumerate() {
-            if touching
-                .iter()
-                .any(|&(p, q)| la[p].node == la[si.link].node && lb[q].node == lb[sj.link].node)
-            {
+            if spec.robots_touch(a, b, si.link, sj.link) {
                 continue;
             }
             let other = cb.shape_in_world(&rb.model, &db, j);

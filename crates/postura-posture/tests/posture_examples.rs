@@ -363,12 +363,17 @@ fn shared_robot_examples_verify() {
     };
     for name in [
         "talos_four_contacts.toml",
+        "talos_structure.toml",
         "talos_table.toml",
         "g1_standing.toml",
         "anymal_standing.toml",
     ] {
         let sol = solve_example(name, &root);
         let report = assert_verified(name, &sol);
+        if name == "talos_structure.toml" {
+            let at = Vector3::new(0.4, -0.3, 0.9);
+            assert_structure_push(name, &sol, &report, "right_hand", at);
+        }
         if name == "talos_table.toml" {
             assert!(report.of_kind(CheckKind::ContactInBounds).count() > 0);
             assert!(report.of_kind(CheckKind::EnvironmentCollision).count() > 0);
@@ -394,6 +399,7 @@ fn every_example_is_covered() {
         "humanoid_lever.toml",
         "humanoid_push.toml",
         "humanoid_push_box.toml",
+        "humanoid_structure.toml",
         "humanoid_surfaces.toml",
         "humanoid_two_hands.toml",
         "humanoid_wall.toml",
@@ -402,6 +408,8 @@ fn every_example_is_covered() {
         "mjcf_humanoid_reach.toml",
         "talos_carry_box.toml",
         "talos_four_contacts.toml",
+        "talos_lever.toml",
+        "talos_structure.toml",
         "talos_table.toml",
     ];
     // The box examples are tested in tests/free_objects.rs, the lever and the two
@@ -466,6 +474,49 @@ fn humanoid_pushes_the_wall_with_100_newtons() {
     assert_applied_force(&sol, &report, "right_hand", Vector3::y(), 100.0);
     // The torque limits hold at that push (checked by inverse statics in the verifier).
     assert!(report.of_kind(CheckKind::TorqueLimits).all(|c| c.passed));
+}
+
+/// The structure pushes back on the fixed hand with 100 N along −x and nothing across
+/// (the hand applies 100 N along +x at the given point), its point where the scenario
+/// puts it, every force task check passed.
+fn assert_structure_push(
+    name: &str,
+    sol: &PostureSolution,
+    report: &VerificationReport,
+    hand: &str,
+    at: Vector3<f64>,
+) {
+    let c = sol.contacts.iter().find(|c| c.name == hand).unwrap();
+    assert!(
+        (c.force_world - Vector3::new(-100.0, 0.0, 0.0)).norm() < 1e-6,
+        "{name}: {:?}",
+        c.force_world
+    );
+    assert!(
+        (c.point_world - at).norm() < 1e-6,
+        "{name}: at {:?}",
+        c.point_world
+    );
+    assert_eq!(report.of_kind(CheckKind::TaskForce).count(), 3);
+    assert!(report.of_kind(CheckKind::TaskForce).all(|c| c.passed));
+    let beam = sol.contacts.iter().find(|c| c.name == "left_hand").unwrap();
+    assert_eq!(
+        beam.surface.as_ref().map(|s| s.object.as_str()),
+        Some("beam")
+    );
+}
+
+#[test]
+fn humanoid_applies_100_newtons_at_a_point_of_a_structure() {
+    let sol = solve_example("humanoid_structure.toml", &builtin_root());
+    let report = assert_verified("humanoid_structure.toml", &sol);
+    assert_structure_push(
+        "humanoid_structure.toml",
+        &sol,
+        &report,
+        "right_hand",
+        Vector3::new(0.5, -0.2, 1.05),
+    );
 }
 
 #[test]

@@ -118,7 +118,22 @@ fn two_humanoids_push_hand_to_hand() {
 
 #[test]
 fn a_humanoid_holds_a_lever_at_20_newton_metres() {
-    let sol = solve_example("humanoid_lever.toml", examples_dir());
+    assert_lever_at_20_newton_metres("humanoid_lever.toml", examples_dir());
+}
+
+#[test]
+fn talos_holds_a_lever_at_20_newton_metres() {
+    let root = match std::env::var_os("POSTURA_ROBOTS") {
+        Some(r) => Some(PathBuf::from(r)),
+        None => postura_robot::shared_data_for_tests("robots"),
+    };
+    let Some(root) = root else { return };
+    // The lever's file sits beside the example (examples/robots/lever.urdf).
+    assert_lever_at_20_newton_metres("talos_lever.toml", root);
+}
+
+fn assert_lever_at_20_newton_metres(name: &str, root: PathBuf) {
+    let sol = solve_example(name, root);
     // The lever's joint torque by inverse statics of the lever, from the hands' forces.
     let reactions = [("left_grip", "bar"), ("right_grip", "bar")];
     let tau = torques(&sol, 1, &reactions);

@@ -11,11 +11,16 @@ if [ "$profile" = release ]; then cargo build --release -p postura >&2; else car
 bin="target/$profile/postura"
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
+# One robots root for the renderer: the shared robots and the example robot files
+# (examples/robots, which the scenarios name robots/...).
+mkdir -p "$work/robots"
+if [ -d "$robots" ]; then ln -s "$robots"/* "$work/robots/"; fi
+ln -sfn "$repo/examples/robots" "$work/robots/robots"
 for f in examples/*.toml; do
     name="$(basename "$f" .toml)"
     # The infeasible example fails on purpose (exit 1): its best point is drawn.
     "$bin" solve "$f" --robots "$robots" --out "$work/$name.json" > /dev/null || true
     # Robots are looked up in the shared data, then beside the examples (examples/robots).
-    "$bin" render "$work/$name.json" --robots "$robots" --png "docs/render_$name.png" 2>/dev/null \
+    "$bin" render "$work/$name.json" --robots "$work/robots" --png "docs/render_$name.png" 2>/dev/null \
         || "$bin" render "$work/$name.json" --robots examples --png "docs/render_$name.png"
 done

@@ -92,25 +92,38 @@ impl Rendering {
     }
 }
 
-/// What the scene's extent is measured on: robots, solids, bounded planes and contacts.
+/// What the scene's extent is measured on: robots and contacts, then the solids and
+/// bounded planes near them (within half the robots' extent, at least 0.3 m), so that a
+/// large object (a dome under the feet, a long wall) does not shrink the robots to a dot;
+/// with no robot, every object.
 fn core_bounds(scene: &Scene) -> Bounds {
     let mut b = Bounds::empty();
     for r in &scene.robots {
         r.triangles.iter().flatten().for_each(|p| b.add(p));
         b.add(&r.com);
     }
+    for c in &scene.contacts {
+        b.add(&c.point);
+    }
+    let near = if b.is_empty() {
+        None
+    } else {
+        let m = 0.5 * b.extent() + 0.3;
+        Some((b.min.add_scalar(-m), b.max.add_scalar(m)))
+    };
+    let add = |b: &mut Bounds, p: &Vector3<f64>| match near {
+        Some((lo, hi)) if (0..3).any(|k| p[k] < lo[k] || p[k] > hi[k]) => {}
+        _ => b.add(p),
+    };
     for (_, t) in &scene.solids {
-        t.iter().flatten().for_each(|p| b.add(p));
+        t.iter().flatten().for_each(|p| add(&mut b, p));
     }
     for p in &scene.planes {
         if let Some([a, c]) = p.half_extents {
             for q in mesh::rectangle_corners(&p.origin, &p.axes.0, &p.axes.1, a, c) {
-                b.add(&q);
+                add(&mut b, &q);
             }
         }
-    }
-    for c in &scene.contacts {
-        b.add(&c.point);
     }
     if b.is_empty() {
         b.add(&Vector3::zeros());

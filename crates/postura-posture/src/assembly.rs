@@ -45,8 +45,8 @@ impl PostureSpec {
             {
                 self.plane(&item, surface)?;
             }
-            if let ContactGeometry::OnSurface { surface, .. } = c.geometry {
-                let (s, _) = crate::surfaces::contact_surface(self, surface)
+            if let ContactGeometry::OnSurface { surface, face, .. } = c.geometry {
+                let (s, _) = crate::surfaces::contact_surface_at(self, surface, face)
                     .map_err(|m| invalid(&item, m))?;
                 s.validate().map_err(|m| invalid(&item, m))?;
                 let plane = matches!(s, postura_expr::Surface::Plane { .. });

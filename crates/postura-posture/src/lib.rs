@@ -36,8 +36,8 @@ pub use entity::{Entity, FrameRef};
 pub use features::{Feature, FeatureGraph};
 pub use functions::Plane;
 pub use problem::{
-    ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, ForceFeature, FreeBody,
-    ObjectGoal, PostureError, PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel,
+    BoxFace, ConeModel, ContactGeometry, ContactSpec, CostSpec, EnvObject, EnvShape, ForceFeature,
+    FreeBody, ObjectGoal, PostureError, PostureSpec, RobotSpec, Support, TaskSpec, WrenchModel,
 };
 pub use scenario::{
     load_scenario, parse_scenario, ScenarioError, ScenarioOptions, DEFAULT_SCENARIO,

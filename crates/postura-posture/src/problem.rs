@@ -173,11 +173,14 @@ pub enum ContactGeometry {
     /// axis along the normal z(u) (eq. 25 written with F(u)); a plane's corners inside
     /// its bounds.
     OnSurface {
-        /// Index of the environment object (plane, sphere, capsule or parametric surface).
+        /// Index of the environment object (plane, sphere, capsule, parametric surface,
+        /// or a box with `face`).
         surface: usize,
         /// Starting value of u (`None`: the parameter nearest the contact frame's origin
         /// in the initial posture).
         start: Option<Vec<f64>>,
+        /// On a box: the face the contact is on (a bounded plane).
+        face: Option<BoxFace>,
     },
     /// The contact frame C at a frame D on a link of another robot (Sec. V-B, robots in
     /// contact with each other): C's origin at D's origin (or, with `slide`, anywhere on
@@ -204,6 +207,48 @@ pub enum ContactGeometry {
         /// Target rotation (world), if the orientation is fixed too.
         rotation: Option<Matrix3<f64>>,
     },
+}
+
+/// A face of a box object: the one whose outward normal is ±(its axis `axis`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoxFace {
+    /// The box axis (0: x, 1: y, 2: z) the face is normal to.
+    pub axis: usize,
+    /// Whether the outward normal is +axis (else −axis).
+    pub positive: bool,
+}
+
+impl BoxFace {
+    /// The face named `+x`, `-x`, `+y`, `-y`, `+z` or `-z`.
+    pub fn parse(name: &str) -> Option<BoxFace> {
+        let (sign, axis) = name.split_at(name.len().min(1));
+        let positive = match sign {
+            "+" => true,
+            "-" => false,
+            _ => return None,
+        };
+        let axis = ["x", "y", "z"].iter().position(|a| *a == axis)?;
+        Some(BoxFace { axis, positive })
+    }
+
+    /// The face's plane frame in the box frame (x, y in the face, z its outward normal,
+    /// origin at its centre) and its half extents, for a box of `half_extents`.
+    pub fn plane(&self, half_extents: &Vector3<f64>) -> (Matrix3<f64>, Vector3<f64>, [f64; 2]) {
+        let (a, b) = ((self.axis + 1) % 3, (self.axis + 2) % 3);
+        let (u, v) = if self.positive { (a, b) } else { (b, a) };
+        let mut z = Vector3::zeros();
+        z[self.axis] = if self.positive { 1.0 } else { -1.0 };
+        let mut x = Vector3::zeros();
+        x[u] = 1.0;
+        let mut y = Vector3::zeros();
+        y[v] = 1.0;
+        let r = Matrix3::from_columns(&[x, y, z]);
+        (
+            r,
+            z * half_extents[self.axis],
+            [half_extents[u], half_extents[v]],
+        )
+    }
 }
 
 /// The wrench variable of a contact.

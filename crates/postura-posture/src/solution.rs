@@ -153,12 +153,12 @@ impl PostureProblem {
         ci: usize,
     ) -> Option<SurfaceLocation> {
         let v = (*self.surface_vars.get(ci)?)?;
-        let ContactGeometry::OnSurface { surface, .. } = posed.contacts[ci].geometry else {
+        let ContactGeometry::OnSurface { surface, face, .. } = posed.contacts[ci].geometry else {
             return None;
         };
         let u = self.problem.variable_value(x, v).to_vec();
-        let (s, _) = crate::surfaces::contact_surface(posed, surface).ok()?;
-        let (p, r) = crate::surfaces::location(posed, surface, &u)?;
+        let (s, _) = crate::surfaces::contact_surface_at(posed, surface, face).ok()?;
+        let (p, r) = crate::surfaces::location(posed, surface, face, &u)?;
         Some(SurfaceLocation {
             object: posed.environment[surface].name.clone(),
             kind: s.kind_name(),

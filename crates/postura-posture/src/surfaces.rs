@@ -13,7 +13,7 @@
 //! robot's contact frame axes (z_C along the normal at the solution), on the graph.
 
 use crate::assembly::{pb, Assembly};
-use crate::entity::{isometry, Entity, FrameRef};
+use crate::entity::isometry;
 use crate::features::Feature;
 use crate::problem::*;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
@@ -68,6 +68,41 @@ pub fn contact_surface(spec: &PostureSpec, oi: usize) -> Result<(Surface, Isomet
     }
 }
 
+/// The contact surface of a surface contact on object `oi` (on its `face` for a box): a
+/// box face is the bounded plane of that face, in world.
+pub fn contact_surface_at(
+    spec: &PostureSpec,
+    oi: usize,
+    face: Option<BoxFace>,
+) -> Result<(Surface, Isometry3<f64>), String> {
+    let Some(face) = face else {
+        return contact_surface(spec, oi);
+    };
+    let Some(o) = spec.environment.get(oi) else {
+        return Err(format!("surface index {oi} out of range"));
+    };
+    let EnvShape::Solid(w) = &o.shape else {
+        return Err(format!(
+            "object '{}' is not a box: `face` applies to boxes",
+            o.name
+        ));
+    };
+    let ConvexShape::Box { half_extents } = &w.shape else {
+        return Err(format!(
+            "object '{}' is not a box: `face` applies to boxes",
+            o.name
+        ));
+    };
+    let (r, p, h) = face.plane(half_extents);
+    let box_place = isometry(&w.rotation, &w.translation);
+    Ok((
+        Surface::Plane {
+            half_extents: Some(h),
+        },
+        box_place * isometry(&r, &p),
+    ))
+}
+
 impl PostureSpec {
     /// The starting u of every surface contact (the parameter nearest its frame's origin
     /// in the initial posture, unless given) and its support normal there (world), which
@@ -75,12 +110,18 @@ impl PostureSpec {
     pub(crate) fn start_surface_contacts(&mut self) -> Result<(), PostureError> {
         for ci in 0..self.contacts.len() {
             let c = &self.contacts[ci];
-            let ContactGeometry::OnSurface { surface, start } = &c.geometry else {
+            let ContactGeometry::OnSurface {
+                surface,
+                start,
+                face,
+            } = &c.geometry
+            else {
                 continue;
             };
-            let (surface, start) = (*surface, start.clone());
+            let (surface, start, face) = (*surface, start.clone(), *face);
             let item = format!("contact '{}'", c.name);
-            let (s, place) = contact_surface(self, surface).map_err(|m| invalid(&item, m))?;
+            let (s, place) =
+                contact_surface_at(self, surface, face).map_err(|m| invalid(&item, m))?;
             s.validate().map_err(|m| invalid(&item, m))?;
             let u = match start {
                 Some(u) => u,
@@ -105,6 +146,7 @@ impl PostureSpec {
             c.geometry = ContactGeometry::OnSurface {
                 surface,
                 start: Some(u),
+                face,
             };
             if let Support::Unilateral { normal, .. } = &mut c.support {
                 *normal = n;
@@ -120,12 +162,18 @@ impl Assembly<'_> {
     pub(crate) fn add_surface_variables(&mut self) -> Result<(), PostureError> {
         let spec = self.spec;
         for (ci, c) in spec.contacts.iter().enumerate() {
-            let ContactGeometry::OnSurface { surface, start } = &c.geometry else {
+            let ContactGeometry::OnSurface {
+                surface,
+                start,
+                face,
+            } = &c.geometry
+            else {
                 self.surface_vars.push(None);
                 continue;
             };
             let item = format!("contact '{}'", c.name);
-            let (s, place) = contact_surface(spec, *surface).map_err(|m| invalid(&item, m))?;
+            let (s, place) =
+                contact_surface_at(spec, *surface, *face).map_err(|m| invalid(&item, m))?;
             let u0 = start
                 .clone()
                 .ok_or_else(|| invalid(&item, "no starting location"))?;
@@ -147,19 +195,26 @@ impl Assembly<'_> {
             let var = ctx
                 .variable(v, &name, m, &x)
                 .map_err(|e| invalid(&item, e.to_string()))?;
-            let object = &spec.environment[*surface];
-            // On a free object the surface moves with the object's frame.
-            let (parent, offset) = match object.free.and(object.placement()) {
-                Some(x) => (self.graph.object_frame(*surface)?, x.inverse() * place),
-                None => (ctx.world(), place),
-            };
-            let sf = parent.child(&object.name, &ctx.transformation(&offset));
+            let sf = self.surface_parent(*surface, &place)?;
             let f =
                 surface_frame(&sf, &name, &s, &var).map_err(|e| invalid(&item, e.to_string()))?;
             self.graph.add_surface_point(ci, f);
             self.surface_vars.push(Some(v));
         }
         Ok(())
+    }
+
+    /// The frame of a contact surface at world placement `place` on object `oi`: a child
+    /// of the World, or of the object's frame when the object is free (the surface moves
+    /// with it).
+    fn surface_parent(&mut self, oi: usize, place: &Isometry3<f64>) -> Result<Frame, PostureError> {
+        let ctx = self.graph.context().clone();
+        let object = &self.spec.environment[oi];
+        let (parent, offset) = match object.free.and(object.placement()) {
+            Some(x) => (self.graph.object_frame(oi)?, x.inverse() * place),
+            None => (ctx.world(), *place),
+        };
+        Ok(parent.child(&object.name, &ctx.transformation(&offset)))
     }
 
     /// The geometry of a surface contact between the robot's contact frame and F(u).
@@ -171,11 +226,12 @@ impl Assembly<'_> {
     ) -> Result<(), PostureError> {
         let spec = self.spec;
         let c = &spec.contacts[ci];
-        let ContactGeometry::OnSurface { surface, .. } = &c.geometry else {
+        let ContactGeometry::OnSurface { surface, face, .. } = &c.geometry else {
             return Ok(());
         };
         let item = format!("contact '{}'", c.name);
-        let (s, place) = contact_surface(spec, *surface).map_err(|m| invalid(&item, m))?;
+        let (s, place) =
+            contact_surface_at(spec, *surface, *face).map_err(|m| invalid(&item, m))?;
         let orient = !matches!(s, Surface::Segment { .. });
         let mut feature = surface_contact(fc, fu, orient)?;
         if let (
@@ -185,10 +241,7 @@ impl Assembly<'_> {
             WrenchModel::Corners(cs),
         ) = (s, &c.wrench)
         {
-            let pf = self.graph.frame(&FrameRef {
-                entity: Entity::World,
-                offset: place,
-            })?;
+            let pf = self.surface_parent(*surface, &place)?;
             let corners = corners_in_bounds(fc, &pf, h, cs)?;
             feature = join(fc, feature, corners)?;
         }
@@ -310,9 +363,10 @@ pub fn friction_in_frame(
 pub(crate) fn location(
     spec: &PostureSpec,
     surface: usize,
+    face: Option<BoxFace>,
     u: &[f64],
 ) -> Option<(Vector3<f64>, Matrix3<f64>)> {
-    let (s, place) = contact_surface(spec, surface).ok()?;
+    let (s, place) = contact_surface_at(spec, surface, face).ok()?;
     let f = s.frame(u);
     let r = place.rotation.to_rotation_matrix().into_inner() * f.rotation;
     Some((place * Point3::from(f.origin)).coords).map(|p| (p, r))

@@ -620,6 +620,25 @@ pub(crate) fn contact_state(
     })
 }
 
+/// The plane of a surface contact on `surface` (a plane object, or a box's `face`).
+fn surface_plane_at(spec: &PostureSpec, surface: usize, face: Option<BoxFace>) -> Option<Plane> {
+    if face.is_none() {
+        return surface_plane(spec, surface);
+    }
+    let (s, place) = crate::surfaces::contact_surface_at(spec, surface, face).ok()?;
+    let postura_expr::Surface::Plane { half_extents } = s else {
+        return None;
+    };
+    let r = place.rotation.to_rotation_matrix().into_inner();
+    Some(Plane {
+        origin: place.translation.vector,
+        normal: r.column(2).into_owned(),
+        u: r.column(0).into_owned(),
+        v: r.column(1).into_owned(),
+        half_extents,
+    })
+}
+
 fn surface_plane(spec: &PostureSpec, surface: usize) -> Option<Plane> {
     match spec.environment.get(surface).map(|o| &o.shape) {
         Some(EnvShape::Plane(p)) => Some(*p),
@@ -708,19 +727,19 @@ fn contact_checks(
         ContactGeometry::OnRobot { .. } => {
             surface_normal = crate::verify_robots::robot_contact_checks(sol, c, s, tol, out);
         }
-        ContactGeometry::OnSurface { surface, .. } => {
+        ContactGeometry::OnSurface { surface, face, .. } => {
             let z = s.rotation.column(2).into_owned();
             let rep = s.surface.as_ref();
             surface_normal = crate::verify_surface::surface_checks(
                 spec,
-                *surface,
+                (*surface, *face),
                 &subject,
                 (&s.origin, &z),
                 rep,
                 tol,
                 out,
             );
-            if let (Some(pl), true) = (surface_plane(spec, *surface), corners) {
+            if let (Some(pl), true) = (surface_plane_at(spec, *surface, *face), corners) {
                 let pts = point_names(s, true);
                 plane_checks(&subject, &pl, &pts[1..], &pts[1..], tol, out);
             }

@@ -78,14 +78,14 @@ pub(crate) fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vecto
 /// (world) for the force checks.
 pub(crate) fn surface_checks(
     spec: &PostureSpec,
-    surface: usize,
+    (surface, face): (usize, Option<crate::problem::BoxFace>),
     subject: &str,
     (origin, z): (&Vector3<f64>, &Vector3<f64>),
     reported: Option<&SurfaceLocation>,
     tol: &VerifyTolerances,
     out: &mut Vec<Check>,
 ) -> Option<Vector3<f64>> {
-    let (s, place) = match crate::surfaces::contact_surface(spec, surface) {
+    let (s, place) = match crate::surfaces::contact_surface_at(spec, surface, face) {
         Ok(x) => x,
         Err(m) => {
             out.push(Check::failed(CheckKind::ContactOnSurface, subject, m));

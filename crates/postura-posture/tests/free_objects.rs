@@ -181,6 +181,111 @@ fn talos_carries_a_box_between_its_grippers() {
     assert_box_in_equilibrium(&sol);
 }
 
+/// A free box (a solid box, not a superellipsoid) held between both palms laid flat on
+/// two of its faces: a planar contact anywhere on each face (a location variable on the
+/// bounded face, moving with the box), four corner forces each.
+const FLAT_PALMS: &str = r#"
+[solver]
+hessian_update = "bfgs"
+
+[[robot]]
+name = "humanoid"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+torque_limits = true
+self_collision = 0.005
+
+[[object]]
+name = "ground"
+type = "plane"
+point = [0, 0, 0]
+normal = [0, 0, 1]
+collision = 0.005
+
+[[object]]
+name = "box"
+type = "box"
+center = [0.35, 0, 0.85]
+half_extents = [0.1, 0.15, 0.1]
+mass = 2.0
+collision = 0.005
+
+[[contact]]
+name = "left_foot"
+link = "left_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "right_foot"
+link = "right_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "left_hand"
+link = "left_hand"
+type = "surface"
+surface = "box"
+face = "+y"
+sole = [0.03, 0.03]
+frame_rotation_wxyz = [0.7071067811865476, -0.7071067811865476, 0, 0]
+friction = 0.7
+
+[[contact]]
+name = "right_hand"
+link = "right_hand"
+type = "surface"
+surface = "box"
+face = "-y"
+sole = [0.03, 0.03]
+frame_rotation_wxyz = [0.7071067811865476, 0.7071067811865476, 0, 0]
+friction = 0.7
+
+[[cost]]
+type = "object_position"
+object = "box"
+position = [0.35, 0, 0.85]
+weight = 100.0
+
+[[cost]]
+type = "posture"
+weight = 1.0
+
+[[cost]]
+type = "forces"
+weight = 1e-5
+"#;
+
+#[test]
+fn humanoid_holds_a_box_flat_between_its_palms() {
+    let spec = parse_scenario(FLAT_PALMS, "flat.toml", &ScenarioOptions::default()).unwrap();
+    let mut problem = spec.build().unwrap();
+    let sol = problem.solve();
+    assert!(sol.status.is_converged(), "{}", sol.summary());
+    verified("flat palms", &sol);
+    assert_box_in_equilibrium(&sol);
+    let report = verify(&sol, &VerifyTolerances::default());
+    // Every corner of each palm on its face and inside it (the in-bounds checks).
+    assert!(report.of_kind(CheckKind::ContactInBounds).count() >= 2);
+    for (name, ny) in [("left_hand", 1.0), ("right_hand", -1.0)] {
+        let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
+        assert_eq!(c.point_forces.len(), 4, "{name}");
+        let s = c.surface.as_ref().unwrap();
+        assert_eq!(s.kind, "plane");
+        // The face's outward normal, carried by the box's rotation.
+        let r = box_placement(&sol).rotation;
+        assert!(
+            (s.normal_world - r * Vector3::new(0.0, ny, 0.0)).norm() < 1e-9,
+            "{name}"
+        );
+    }
+}
+
 fn parse_err(text: &str) -> String {
     match parse_scenario(text, "bad.toml", &ScenarioOptions::default()) {
         Ok(spec) => match spec.build() {
@@ -243,6 +348,13 @@ fn bad_free_objects_are_refused_with_the_key_named() {
         e.contains("cost[0] (object_position).object") && e.contains("fixed"),
         "{e}"
     );
+
+    let face = format!("{ROBOT}[[object]]\nname = \"b\"\ntype = \"sphere\"\ncenter = [0.3, 0, 1]\nradius = 0.1\n[[contact]]\nname = \"h\"\nlink = \"left_hand\"\ntype = \"surface\"\nsurface = \"b\"\nface = \"+x\"\n");
+    let e = parse_err(&face);
+    assert!(e.contains("'h'.face") && e.contains("not a box"), "{e}");
+    let bad_face = format!("{ROBOT}[[object]]\nname = \"b\"\ntype = \"box\"\ncenter = [0.3, 0, 1]\nhalf_extents = [0.1, 0.1, 0.1]\n[[contact]]\nname = \"h\"\nlink = \"left_hand\"\ntype = \"surface\"\nsurface = \"b\"\nface = \"x\"\n");
+    let e = parse_err(&bad_face);
+    assert!(e.contains("'h'.face") && e.contains("unknown face"), "{e}");
 
     let both = format!("{ROBOT}[[object]]\nname = \"b\"\ntype = \"sphere\"\ncenter = [0.3, 0, 1]\nradius = 0.1\nmass = 1.0\n[[cost]]\ntype = \"object_position\"\nobject = \"b\"\nposition = [0, 0, 0]\ndirection = [1, 0, 0]\n");
     let e = parse_err(&both);

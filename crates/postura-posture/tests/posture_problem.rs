@@ -185,6 +185,88 @@ weight = 2.0
 }
 
 #[test]
+fn box_face_contact_derivatives_match_finite_differences() {
+    // Palms flat on two faces of a free box (bounded-plane locations moving with the box,
+    // corners inside the faces), friction pyramid and exact cone along the palm frames.
+    let text = r#"
+
+[[robot]]
+name = "humanoid"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+torque_limits = true
+self_collision = 0.005
+
+[[object]]
+name = "ground"
+type = "plane"
+point = [0, 0, 0]
+normal = [0, 0, 1]
+collision = 0.005
+
+[[object]]
+name = "box"
+type = "box"
+center = [0.35, 0, 0.85]
+half_extents = [0.1, 0.15, 0.1]
+mass = 2.0
+collision = 0.005
+
+[[contact]]
+name = "left_foot"
+link = "left_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "right_foot"
+link = "right_sole"
+type = "planar"
+surface = "ground"
+sole = [0.1, 0.05]
+friction = 0.7
+
+[[contact]]
+name = "left_hand"
+link = "left_hand"
+type = "surface"
+surface = "box"
+face = "+y"
+sole = [0.03, 0.03]
+frame_rotation_wxyz = [0.7071067811865476, -0.7071067811865476, 0, 0]
+friction = 0.7
+
+[[contact]]
+name = "right_hand"
+link = "right_hand"
+type = "surface"
+surface = "box"
+face = "-y"
+sole = [0.03, 0.03]
+cone = "exact"
+frame_rotation_wxyz = [0.7071067811865476, 0.7071067811865476, 0, 0]
+friction = 0.7
+
+[[cost]]
+type = "object_position"
+object = "box"
+position = [0.35, 0, 0.85]
+weight = 100.0
+
+[[cost]]
+type = "posture"
+weight = 1.0
+
+[[cost]]
+type = "forces"
+weight = 1e-5
+"#;
+    check_problem_derivatives(text);
+}
+
+#[test]
 fn robot_contact_derivatives_match_finite_differences() {
     // Two humanoids with a hand-to-hand contact (position and orientation) and a sliding
     // grip of one on the other's forearm (its reaction at a moving point in the second

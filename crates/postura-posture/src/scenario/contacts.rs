@@ -27,8 +27,12 @@ const COMMON: [&str; 11] = [
 /// The keys each contact type reads besides `type` (docs/scenario.md).
 pub(super) const KEYS: super::KeysByType = &[
     (
-        &["planar", "point", "surface"],
+        &["planar", "point"],
         &concat_keys::<13>(&COMMON, &["surface", "bilateral"]),
+    ),
+    (
+        &["surface"],
+        &concat_keys::<14>(&COMMON, &["surface", "bilateral", "face"]),
     ),
     (
         &["fixed"],
@@ -548,9 +552,25 @@ fn on_surface(
             format!("unknown object '{}'", name.get_ref()),
         );
     };
-    let (s, place) = match crate::surfaces::contact_surface(spec, k) {
+    let face = match &c.face {
+        None => None,
+        Some(n) => match BoxFace::parse(n.get_ref()) {
+            Some(x) => Some(x),
+            None => {
+                return ctx.err(
+                    n.span().start,
+                    format!("{f}.face"),
+                    format!("unknown face '{}' (+x, -x, +y, -y, +z, -z)", n.get_ref()),
+                )
+            }
+        },
+    };
+    let (s, place) = match crate::surfaces::contact_surface_at(spec, k, face) {
         Ok(x) => x,
-        Err(m) => return ctx.err(at, format!("{f}.surface"), m),
+        Err(m) => {
+            let key = if face.is_some() { "face" } else { "surface" };
+            return ctx.err(at, format!("{f}.{key}"), m);
+        }
     };
     let segment = matches!(s, postura_expr::Surface::Segment { .. });
     let bilateral = c.bilateral.unwrap_or(segment);
@@ -563,6 +583,7 @@ fn on_surface(
     let geometry = ContactGeometry::OnSurface {
         surface: k,
         start: None,
+        face,
     };
     if let Some(cs) = corners {
         if !matches!(s, postura_expr::Surface::Plane { .. }) {

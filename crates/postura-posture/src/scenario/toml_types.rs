@@ -132,6 +132,7 @@ pub(super) struct ContactToml {
     pub(super) rotation_wxyz: Option<[f64; 4]>,
     pub(super) normal: Option<[f64; 3]>,
     pub(super) wrench: Option<Spanned<String>>,
+    pub(super) face: Option<Spanned<String>>,
     pub(super) other_robot: Option<Spanned<String>>,
     pub(super) other_link: Option<Spanned<String>>,
     pub(super) other_offset: Option<[f64; 3]>,

@@ -723,6 +723,27 @@ impl<'s> Assembly<'s> {
                     .add_cost(f, &[self.force_vars[*contact]])
                     .map_err(pb(&item))?;
             }
+            CostSpec::Force {
+                contact,
+                feature,
+                value,
+                weight,
+            } => {
+                if *contact >= spec.contacts.len() {
+                    return Err(invalid(
+                        &item,
+                        format!("contact index {contact} out of range"),
+                    ));
+                }
+                let expr = self
+                    .graph
+                    .force_cost(*contact, feature, *value, *weight)
+                    .map_err(|e| invalid(&item, e.to_string()))?;
+                self.graph
+                    .context()
+                    .add_cost(&mut self.b, &expr, &item)
+                    .map_err(|e| invalid(&item, e.to_string()))?;
+            }
             CostSpec::ObjectPosition {
                 object,
                 goal,

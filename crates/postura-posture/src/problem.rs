@@ -398,6 +398,19 @@ pub enum CostSpec {
         /// Weight.
         weight: f64,
     },
+    /// A quantity of a contact's wrench near a value (paper Sec. V-B, the cost form of the
+    /// force tasks): `w (q − value)²` with q the force along a direction, its magnitude
+    /// ‖f‖, or the couple about an axis ([`ForceFeature`]), in N (N·m).
+    Force {
+        /// Contact index.
+        contact: usize,
+        /// The quantity.
+        feature: ForceFeature,
+        /// Its desired value (N, or N·m).
+        value: f64,
+        /// Weight w (per N², or (N·m)²).
+        weight: f64,
+    },
     /// The placement of a free object (paper Sec. VI-C): near a target, or pushed along a
     /// direction.
     ObjectPosition {

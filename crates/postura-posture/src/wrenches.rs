@@ -242,6 +242,48 @@ impl FeatureGraph {
         })
     }
 
+    /// The quantity q of contact `contact`'s wrench that `feature` names (N, or N·m for a
+    /// couple): the force along a direction, its magnitude ‖f‖ (`squared`: ‖f‖²), or the
+    /// couple about an axis through C's origin.
+    fn force_quantity(
+        &mut self,
+        contact: usize,
+        feature: &ForceFeature,
+        squared: bool,
+    ) -> Result<postura_expr::Scalar, PostureError> {
+        let cf = self.contact_force(contact)?;
+        let world = self.world();
+        let w = self.contact_wrench(contact)?;
+        let frame = self.frame(&cf.frame)?;
+        let along = |d: &Vector3<f64>, in_c: bool| {
+            if in_c {
+                frame.vector_along((*d).into())
+            } else {
+                world.vector_along((*d).into())
+            }
+        };
+        Ok(match feature {
+            ForceFeature::Along {
+                direction,
+                in_contact_frame,
+            } => w.force().dot(along(direction, *in_contact_frame)),
+            ForceFeature::Magnitude if squared => w.force().squared_norm(),
+            ForceFeature::Magnitude => w.force().norm(),
+            ForceFeature::Couple {
+                axis,
+                in_contact_frame,
+            } => {
+                if cf.points.len() < 2 && !cf.with_couple {
+                    return Err(invalid(
+                        "couple",
+                        "the contact exerts a single point force, which has no couple about its point: give the contact `wrench = \"wrench\"` (a force and a couple) or a sole",
+                    ));
+                }
+                w.moment().dot(along(axis, *in_contact_frame))
+            }
+        })
+    }
+
     /// `lower ≤ q ≤ upper` for a quantity q of contact `contact`'s wrench
     /// ([`ForceFeature`]), divided by the force unit `unit` (the magnitude as
     /// `‖f‖² / unit²` within the squared bounds, a negative lower bound counting as 0).
@@ -253,53 +295,30 @@ impl FeatureGraph {
         upper: f64,
         unit: f64,
     ) -> Result<Feature, PostureError> {
-        let cf = self.contact_force(contact)?;
-        let world = self.world();
         let ctx = self.context().clone();
-        let w = self.contact_wrench(contact)?;
-        let frame = self.frame(&cf.frame)?;
-        let along = |d: &Vector3<f64>, in_c: bool| {
-            if in_c {
-                frame.vector_along((*d).into())
-            } else {
-                world.vector_along((*d).into())
-            }
-        };
+        let q = self.force_quantity(contact, feature, true)?;
         let k = 1.0 / unit;
         let (row, lo, hi) = match feature {
-            ForceFeature::Along {
-                direction,
-                in_contact_frame,
-            } => (
-                w.force().dot(along(direction, *in_contact_frame)) * k,
-                lower * k,
-                upper * k,
-            ),
             ForceFeature::Magnitude => {
                 let lo = lower.max(0.0) * k;
-                (
-                    w.force().squared_norm() * (k * k),
-                    lo * lo,
-                    (upper * k).powi(2),
-                )
+                (q * (k * k), lo * lo, (upper * k).powi(2))
             }
-            ForceFeature::Couple {
-                axis,
-                in_contact_frame,
-            } => {
-                if cf.points.len() < 2 && !cf.with_couple {
-                    return Err(invalid(
-                        "couple task",
-                        "the contact exerts a single point force, which has no couple about its point: give the contact `wrench = \"wrench\"` (a force and a couple) or a sole",
-                    ));
-                }
-                (
-                    w.moment().dot(along(axis, *in_contact_frame)) * k,
-                    lower * k,
-                    upper * k,
-                )
-            }
+            _ => (q * k, lower * k, upper * k),
         };
         Feature::from_rows(&ctx, &[(row, lo, hi)])
+    }
+
+    /// The cost `w (q − value)²` on a quantity q of contact `contact`'s wrench
+    /// ([`ForceFeature`]; the magnitude as ‖f‖), per N² (or (N·m)²).
+    pub fn force_cost(
+        &mut self,
+        contact: usize,
+        feature: &ForceFeature,
+        value: f64,
+        weight: f64,
+    ) -> Result<postura_expr::Scalar, PostureError> {
+        let q = self.force_quantity(contact, feature, false)?;
+        let e = &q - &self.context().scalar(value);
+        Ok((&e * &e) * weight)
     }
 }

@@ -520,6 +520,28 @@ fn humanoid_applies_100_newtons_at_a_point_of_a_structure() {
 }
 
 #[test]
+fn a_force_cost_pulls_the_push_towards_its_value() {
+    // The push example with its 100 N task replaced by the cost w (f·y − 100)²: the
+    // reached force is reported and near 100 N (a cost, so not exactly).
+    let path = examples_dir().join("humanoid_push.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let text = text.split("[[task]]").next().unwrap().to_string()
+        + "[[cost]]\ntype = \"force\"\ncontact = \"right_hand\"\ndirection = [0, 1, 0]\nvalue = 100.0\nweight = 1.0\n";
+    let opts = ScenarioOptions { robots_root: None };
+    let spec = postura_posture::parse_scenario(&text, "push_cost.toml", &opts).unwrap();
+    let mut problem = spec.build().unwrap();
+    let sol = problem.solve();
+    assert_verified("push with a force cost", &sol);
+    let c = sol
+        .contacts
+        .iter()
+        .find(|c| c.name == "right_hand")
+        .unwrap();
+    eprintln!("reached force along y: {:.3} N", c.force_world.y);
+    assert!((c.force_world.y - 100.0).abs() < 1.0, "{:?}", c.force_world);
+}
+
+#[test]
 fn a_force_task_without_torque_limits_is_refused() {
     let path = examples_dir().join("humanoid_push.toml");
     let text = std::fs::read_to_string(&path)

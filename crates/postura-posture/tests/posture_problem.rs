@@ -185,6 +185,41 @@ weight = 2.0
 }
 
 #[test]
+fn force_cost_derivatives_match_finite_differences() {
+    // The push example with its force task replaced by the three force costs (a component
+    // in the contact frame, the magnitude, the couple of a sole).
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/humanoid_push.toml"
+    );
+    let text = std::fs::read_to_string(path).unwrap();
+    let text = text.split("[[task]]").next().unwrap().to_string()
+        + r#"
+[[cost]]
+type = "force"
+contact = "right_hand"
+direction = [0.3, 1, 0.2]
+expressed_in = "contact"
+value = 60.0
+weight = 1e-3
+
+[[cost]]
+type = "force_magnitude"
+contact = "right_hand"
+value = 80.0
+weight = 1e-3
+
+[[cost]]
+type = "couple"
+contact = "left_foot"
+direction = [0, 0, 1]
+value = 3.0
+weight = 1e-2
+"#;
+    check_problem_derivatives(&text);
+}
+
+#[test]
 fn box_face_contact_derivatives_match_finite_differences() {
     // Palms flat on two faces of a free box (bounded-plane locations moving with the box,
     // corners inside the faces), friction pyramid and exact cone along the palm frames.

@@ -1,6 +1,7 @@
 //! `[[cost]]`: the terms of the cost — distance to a reference posture (`posture`),
 //! contact forces (`forces`), joint torques (`torques`), a desired contact force
-//! (`desired_force`), the placement of a free object (`object_position`).
+//! (`desired_force`), a quantity of a contact's wrench near a value (`force`,
+//! `force_magnitude`, `couple`), the placement of a free object (`object_position`).
 
 use super::toml_types::CostToml;
 use super::{robot_index, v, Ctx, ScenarioError};
@@ -18,6 +19,11 @@ pub(super) const KEYS: super::KeysByType = &[
         &["desired_force"],
         &["weight", "contact", "direction", "value"],
     ),
+    (
+        &["force", "couple"],
+        &["weight", "contact", "direction", "expressed_in", "value"],
+    ),
+    (&["force_magnitude"], &["weight", "contact", "value"]),
     (
         &["object_position"],
         &["weight", "object", "position", "direction"],
@@ -45,10 +51,30 @@ pub(super) fn parse_cost(
         }),
         "desired_force" => desired_force_cost(ctx, &f, c, spec),
         "object_position" => object_position_cost(ctx, &f, c, spec),
+        kind @ ("force" | "force_magnitude" | "couple") => {
+            let contact = super::force_tasks::contact_index(ctx, &f, at, c.contact.as_ref(), spec)?;
+            let feature = super::force_tasks::force_feature(
+                ctx,
+                &f,
+                at,
+                kind,
+                c.direction,
+                c.expressed_in.as_ref(),
+            )?;
+            let Some(value) = c.value.filter(|x| x.is_finite()) else {
+                return ctx.err(at, format!("{f}.value"), "required, finite (N, or N·m)");
+            };
+            Ok(CostSpec::Force {
+                contact,
+                feature,
+                value,
+                weight: c.weight,
+            })
+        }
         other => ctx.err(
             at,
             format!("{f}.type"),
-            format!("unknown cost type '{other}' (posture, forces, torques, desired_force, object_position)"),
+            format!("unknown cost type '{other}' (posture, forces, torques, desired_force, force, force_magnitude, couple, object_position)"),
         ),
     }
 }

@@ -5,6 +5,7 @@
 use super::toml_types::TaskToml;
 use super::{v, Ctx, ScenarioError};
 use crate::problem::{ForceFeature, PostureSpec, TaskSpec};
+use toml::Spanned;
 
 /// Whether the table is a force task.
 pub(super) fn is_force_task(t: &TaskToml) -> bool {
@@ -24,16 +25,8 @@ pub(super) fn parse_force_task(
     let kind = t.kind.get_ref().as_str();
     let f = format!("task[{i}] ({kind})");
     let at = t.kind.span().start;
-    let Some(cn) = &t.contact else {
-        return ctx.err(at, format!("{f}.contact"), "required");
-    };
-    let Some(contact) = spec.contacts.iter().position(|c| &c.name == cn.get_ref()) else {
-        return ctx.err(
-            cn.span().start,
-            format!("{f}.contact"),
-            format!("unknown contact '{}'", cn.get_ref()),
-        );
-    };
+    let contact = contact_index(ctx, &f, at, t.contact.as_ref(), spec)?;
+    let cn = t.contact.as_ref().expect("checked");
     if let Some(r) = &t.robot {
         let robot = &spec.robots[spec.contacts[contact].robot].name;
         if r.get_ref() != robot {
@@ -44,7 +37,52 @@ pub(super) fn parse_force_task(
             );
         }
     }
-    let in_contact_frame = match t.expressed_in.as_ref().map(|s| (s.get_ref().as_str(), s)) {
+    let feature = force_feature(ctx, &f, at, kind, t.direction, t.expressed_in.as_ref())?;
+    let (lower, upper) = bounds(ctx, at, &f, t)?;
+    if kind == "force_magnitude" && upper < 0.0 {
+        return ctx.err(at, format!("{f}.max"), "a magnitude is ≥ 0");
+    }
+    Ok(TaskSpec::Force {
+        contact,
+        feature,
+        lower,
+        upper,
+    })
+}
+
+/// The index of the contact named by `contact` (required).
+pub(super) fn contact_index(
+    ctx: &Ctx<'_>,
+    f: &str,
+    at: usize,
+    contact: Option<&Spanned<String>>,
+    spec: &PostureSpec,
+) -> Result<usize, ScenarioError> {
+    let Some(cn) = contact else {
+        return ctx.err(at, format!("{f}.contact"), "required");
+    };
+    match spec.contacts.iter().position(|c| &c.name == cn.get_ref()) {
+        Some(k) => Ok(k),
+        None => ctx.err(
+            cn.span().start,
+            format!("{f}.contact"),
+            format!("unknown contact '{}'", cn.get_ref()),
+        ),
+    }
+}
+
+/// The wrench quantity of a force task or cost of type `kind` (`force`, `couple`,
+/// `force_magnitude`): its unit `direction` (or axis), in the world or in the contact
+/// frame (`expressed_in`).
+pub(super) fn force_feature(
+    ctx: &Ctx<'_>,
+    f: &str,
+    at: usize,
+    kind: &str,
+    direction: Option<[f64; 3]>,
+    expressed_in: Option<&Spanned<String>>,
+) -> Result<ForceFeature, ScenarioError> {
+    let in_contact_frame = match expressed_in.map(|s| (s.get_ref().as_str(), s)) {
         None | Some(("world", _)) => false,
         Some(("contact", _)) => true,
         Some((other, s)) => {
@@ -56,7 +94,7 @@ pub(super) fn parse_force_task(
         }
     };
     let unit_vector = || -> Result<nalgebra::Vector3<f64>, ScenarioError> {
-        let Some(d) = t.direction else {
+        let Some(d) = direction else {
             return ctx.err(at, format!("{f}.direction"), "required");
         };
         let d = v(d);
@@ -66,7 +104,7 @@ pub(super) fn parse_force_task(
         }
         Ok(d / n)
     };
-    let feature = match kind {
+    Ok(match kind {
         "force" => ForceFeature::Along {
             direction: unit_vector()?,
             in_contact_frame,
@@ -76,7 +114,7 @@ pub(super) fn parse_force_task(
             in_contact_frame,
         },
         _ => {
-            if t.direction.is_some() || t.expressed_in.is_some() {
+            if direction.is_some() || expressed_in.is_some() {
                 return ctx.err(
                     at,
                     format!("{f}.direction"),
@@ -85,16 +123,6 @@ pub(super) fn parse_force_task(
             }
             ForceFeature::Magnitude
         }
-    };
-    let (lower, upper) = bounds(ctx, at, &f, t)?;
-    if kind == "force_magnitude" && upper < 0.0 {
-        return ctx.err(at, format!("{f}.max"), "a magnitude is ≥ 0");
-    }
-    Ok(TaskSpec::Force {
-        contact,
-        feature,
-        lower,
-        upper,
     })
 }
 

@@ -179,6 +179,7 @@ pub(super) struct CostToml {
     pub(super) value: Option<f64>,
     pub(super) object: Option<Spanned<String>>,
     pub(super) position: Option<[f64; 3]>,
+    pub(super) expressed_in: Option<Spanned<String>>,
 }
 
 fn one() -> f64 {

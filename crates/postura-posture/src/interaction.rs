@@ -116,18 +116,18 @@ impl PostureSpec {
 
     /// Whether the pair (link `la` of robot `a`, link `lb` of robot `b`) is left out of
     /// their collision avoidance: a link on the body of, or downstream of, a link in
-    /// contact with the other robot, against the body it touches (a gripper's fingers
-    /// close around the bar it grips).
+    /// contact with the other robot, against the touched link's body and the links
+    /// downstream of it (a gripper's fingers close around the bar it grips, two grippers
+    /// that hold each other interlock).
     pub fn robots_touch(&self, a: usize, b: usize, la: usize, lb: usize) -> bool {
         let (ma, mb) = (&self.robots[a].model, &self.robots[b].model);
         let within = |m: &postura_robot::Model, contact: usize, link: usize| {
             let (n, x) = (m.links()[contact].node, m.links()[link].node);
             n <= x && x < m.subtree_end(n)
         };
-        self.robot_contact_links(a, b).iter().any(|&(ca, cb)| {
-            (within(ma, ca, la) && mb.links()[cb].node == mb.links()[lb].node)
-                || (within(mb, cb, lb) && ma.links()[ca].node == ma.links()[la].node)
-        })
+        self.robot_contact_links(a, b)
+            .iter()
+            .any(|&(ca, cb)| within(ma, ca, la) && within(mb, cb, lb))
     }
 
     /// The links of robots `a` and `b` in contact with each other.

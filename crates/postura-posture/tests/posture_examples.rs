@@ -362,6 +362,7 @@ fn shared_robot_examples_verify() {
         return;
     };
     for name in [
+        "talos_bar.toml",
         "talos_four_contacts.toml",
         "talos_structure.toml",
         "talos_table.toml",
@@ -370,6 +371,9 @@ fn shared_robot_examples_verify() {
     ] {
         let sol = solve_example(name, &root);
         let report = assert_verified(name, &sol);
+        if name == "talos_bar.toml" {
+            assert_bar_grasp(name, &sol, 0.6);
+        }
         if name == "talos_structure.toml" {
             let at = Vector3::new(0.4, -0.3, 0.9);
             assert_structure_push(name, &sol, &report, "right_hand", at);
@@ -395,6 +399,7 @@ fn every_example_is_covered() {
     let covered = [
         "anymal_standing.toml",
         "g1_standing.toml",
+        "humanoid_bar.toml",
         "humanoid_carry_box.toml",
         "humanoid_lever.toml",
         "humanoid_push.toml",
@@ -406,11 +411,13 @@ fn every_example_is_covered() {
         "humanoids_push_hands.toml",
         "infeasible_two_walls.toml",
         "mjcf_humanoid_reach.toml",
+        "talos_bar.toml",
         "talos_carry_box.toml",
         "talos_four_contacts.toml",
         "talos_lever.toml",
         "talos_structure.toml",
         "talos_table.toml",
+        "taloses_push_hands.toml",
     ];
     // The box examples are tested in tests/free_objects.rs, the lever and the two
     // humanoids in tests/robot_contacts.rs.
@@ -517,6 +524,31 @@ fn humanoid_applies_100_newtons_at_a_point_of_a_structure() {
         "right_hand",
         Vector3::new(0.5, -0.2, 1.05),
     );
+}
+
+/// The grasp on the bar: a location inside the segment, the grip on it, 60 N up.
+fn assert_bar_grasp(name: &str, sol: &PostureSolution, half_length: f64) {
+    let c = sol
+        .contacts
+        .iter()
+        .find(|c| c.name == "right_grip")
+        .unwrap();
+    let s = c.surface.as_ref().expect("a location on the bar");
+    assert_eq!(s.kind, "segment", "{name}");
+    assert!(s.u[0].abs() <= half_length + 1e-9, "{name}: u = {:?}", s.u);
+    assert!((s.point_world - c.point_world).norm() < 1e-6, "{name}");
+    assert!(
+        (c.force_world.z - 60.0).abs() < 1e-6,
+        "{name}: {:?}",
+        c.force_world
+    );
+}
+
+#[test]
+fn humanoid_grips_a_bar_where_the_solver_chooses() {
+    let sol = solve_example("humanoid_bar.toml", &builtin_root());
+    assert_verified("humanoid_bar.toml", &sol);
+    assert_bar_grasp("humanoid_bar.toml", &sol, 0.6);
 }
 
 #[test]

@@ -80,39 +80,79 @@ fn torques(sol: &PostureSolution, ri: usize, reactions: &[(&str, &str)]) -> Vec<
 
 #[test]
 fn two_humanoids_push_hand_to_hand() {
-    let sol = solve_example("humanoids_push_hands.toml", examples_dir());
-    for name in ["right_hands", "left_hands"] {
-        let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
-        // Bob pushes Alice's hand back with 40 N, horizontally.
+    let reactions = [("right_hands", "left_hand"), ("left_hands", "right_hand")];
+    assert_hand_to_hand(
+        "humanoids_push_hands.toml",
+        examples_dir(),
+        40.0,
+        &reactions,
+    );
+}
+
+#[test]
+fn two_taloses_push_hand_to_hand() {
+    let Some(root) = robots_root() else { return };
+    let reactions = [
+        ("right_hands", "gripper_left_base_link"),
+        ("left_hands", "gripper_right_base_link"),
+    ];
+    assert_hand_to_hand("taloses_push_hands.toml", root, 20.0, &reactions);
+}
+
+fn robots_root() -> Option<PathBuf> {
+    match std::env::var_os("POSTURA_ROBOTS") {
+        Some(r) => Some(PathBuf::from(r)),
+        None => postura_robot::shared_data_for_tests("robots"),
+    }
+}
+
+/// The second robot pushes each hand of the first back (−x) with `push` N and nothing
+/// vertically; each robot's inverse statics balances, the second's only with the
+/// opposites of the hand forces; the contact points are at the second robot's frames.
+fn assert_hand_to_hand(name: &str, root: PathBuf, push: f64, reactions: &[(&str, &str)]) {
+    let sol = solve_example(name, root);
+    for (contact, _) in reactions {
+        let c = sol.contacts.iter().find(|c| c.name == *contact).unwrap();
         assert!(
-            (c.force_world.x + 40.0).abs() < 1e-6,
-            "{name}: {:?}",
+            (c.force_world.x + push).abs() < 1e-6,
+            "{contact}: {:?}",
             c.force_world
         );
-        assert!(c.force_world.z.abs() < 1e-6, "{name}: {:?}", c.force_world);
+        assert!(
+            c.force_world.z.abs() < 1e-6,
+            "{contact}: {:?}",
+            c.force_world
+        );
     }
-    // Each robot's base wrench by inverse statics vanishes (its equilibrium), Bob's with the
-    // opposites of the hand forces; his hands are where Alice's hands push.
-    let reactions = [("right_hands", "left_hand"), ("left_hands", "right_hand")];
-    for (ri, r) in [(0, &[][..]), (1, &reactions[..])] {
+    for (ri, r) in [(0, &[][..]), (1, reactions)] {
         let tau = torques(&sol, ri, r);
         let base: f64 = tau[..6].iter().map(|t| t.abs()).fold(0.0, f64::max);
-        assert!(base < 1e-6, "robot {ri}: base wrench residual {base}");
+        assert!(
+            base < 1e-6,
+            "{name}: robot {ri}: base wrench residual {base}"
+        );
     }
-    // Without the reactions Bob is not in equilibrium: the hand forces carry 80 N.
+    // Without the reactions the second robot is not in equilibrium.
     let tau = torques(&sol, 1, &[]);
-    assert!(tau[..3].iter().map(|t| t * t).sum::<f64>().sqrt() > 50.0);
-    // The contact points on Alice's hands are on Bob's hands.
+    assert!(tau[..3].iter().map(|t| t * t).sum::<f64>().sqrt() > push);
     let rs = &sol.spec.robots[1];
     let mut data = Data::new(&rs.model);
     rs.model
         .forward_kinematics(&mut data, &sol.robots[1].configuration)
         .unwrap();
-    for (name, link) in reactions {
-        let c = sol.contacts.iter().find(|c| c.name == name).unwrap();
-        let l = rs.model.link_index(link).unwrap();
-        let (_, p) = rs.model.link_placement(&data, l);
-        assert!((p - c.point_world).norm() < 1e-6, "{name}");
+    for (contact, _) in reactions {
+        let spec_c = sol
+            .spec
+            .contacts
+            .iter()
+            .find(|c| c.name == *contact)
+            .unwrap();
+        let postura_posture::ContactGeometry::OnRobot { link, frame, .. } = &spec_c.geometry else {
+            panic!("{contact} is a contact between robots")
+        };
+        let p = rs.model.link_point_world(&data, *link, &frame.1);
+        let c = sol.contacts.iter().find(|c| c.name == *contact).unwrap();
+        assert!((p - c.point_world).norm() < 1e-6, "{name}: {contact}");
     }
 }
 
@@ -123,11 +163,7 @@ fn a_humanoid_holds_a_lever_at_20_newton_metres() {
 
 #[test]
 fn talos_holds_a_lever_at_20_newton_metres() {
-    let root = match std::env::var_os("POSTURA_ROBOTS") {
-        Some(r) => Some(PathBuf::from(r)),
-        None => postura_robot::shared_data_for_tests("robots"),
-    };
-    let Some(root) = root else { return };
+    let Some(root) = robots_root() else { return };
     // The lever's file sits beside the example (examples/robots/lever.urdf).
     assert_lever_at_20_newton_metres("talos_lever.toml", root);
 }

@@ -159,23 +159,37 @@ fn humanoid_carries_a_box_between_its_hands() {
 
 #[test]
 fn humanoid_pushes_a_box_as_far_as_it_can() {
-    let sol = solve_example("humanoid_push_box.toml", None);
-    verified("humanoid_push_box.toml", &sol);
+    assert_box_pushed("humanoid_push_box.toml", None, 0.35);
+}
+
+#[test]
+fn talos_pushes_a_box_as_far_as_it_can() {
+    let Some(root) = shared_robots() else { return };
+    assert_box_pushed("talos_push_box.toml", Some(root), 0.45);
+}
+
+/// The box goes well past where it starts (x = `start` m), in equilibrium, and the left
+/// foot stays put.
+fn assert_box_pushed(name: &str, root: Option<PathBuf>, start: f64) {
+    let sol = solve_example(name, root);
+    verified(name, &sol);
     assert_box_in_equilibrium(&sol);
-    // The box goes well past where it starts (x = 0.35 m), the left foot stays put.
     let t = box_placement(&sol).translation.vector;
-    assert!(t.x > 0.6, "box only reached x = {}", t.x);
+    assert!(t.x > start + 0.25, "{name}: box only reached x = {}", t.x);
     let lf = sol.contacts.iter().find(|c| c.name == "left_foot").unwrap();
     assert!((lf.point_world.xy() - nalgebra::Vector2::new(0.0, 0.1)).norm() < 1e-6);
 }
 
-#[test]
-fn talos_carries_a_box_between_its_grippers() {
-    let root = match std::env::var_os("POSTURA_ROBOTS") {
+fn shared_robots() -> Option<PathBuf> {
+    match std::env::var_os("POSTURA_ROBOTS") {
         Some(r) => Some(PathBuf::from(r)),
         None => postura_robot::shared_data_for_tests("robots"),
-    };
-    let Some(root) = root else { return };
+    }
+}
+
+#[test]
+fn talos_carries_a_box_between_its_grippers() {
+    let Some(root) = shared_robots() else { return };
     let sol = solve_example("talos_carry_box.toml", Some(root));
     verified("talos_carry_box.toml", &sol);
     assert_box_in_equilibrium(&sol);

@@ -415,6 +415,7 @@ fn every_example_is_covered() {
         "talos_carry_box.toml",
         "talos_four_contacts.toml",
         "talos_lever.toml",
+        "talos_push_box.toml",
         "talos_structure.toml",
         "talos_table.toml",
         "taloses_push_hands.toml",

@@ -54,7 +54,9 @@ pub use collision::{
 };
 pub use error::RobotError;
 pub use kinematics::Data;
-pub use mesh::{read_collada, read_mesh_file, TriangleMesh, MESH_EXTENSIONS};
+pub use mesh::{
+    read_collada, read_mesh_file, read_polygon_mesh, PolygonMesh, TriangleMesh, MESH_EXTENSIONS,
+};
 pub use model::{
     CollisionElement, CollisionMeshes, CollisionSource, FixedJointInfo, GeometrySpec, JointInfo,
     JointKind, LinkInertial, LinkInfo, LoadOptions, Model, RootKind,

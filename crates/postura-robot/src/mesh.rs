@@ -82,6 +82,95 @@ fn check(m: TriangleMesh) -> Result<TriangleMesh, String> {
     Ok(m)
 }
 
+/// A polygon mesh: vertices and faces (each a list of vertex indices, as written).
+#[derive(Debug, Clone, Default)]
+pub struct PolygonMesh {
+    /// Vertex positions (metres, in the file's frame).
+    pub vertices: Vec<Vector3<f64>>,
+    /// Faces as vertex indices (counter-clockwise seen from outside, as written).
+    pub faces: Vec<Vec<usize>>,
+}
+
+/// Reads a mesh with its polygons kept: an OBJ file's faces as written (quads stay quads),
+/// or an STL file's triangles with the vertices of equal coordinates merged (STL stores
+/// every triangle's corners apart). Errors say what is wrong without the path.
+pub fn read_polygon_mesh(path: &Path) -> Result<PolygonMesh, String> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    match ext.as_str() {
+        "obj" => read_obj_polygons(path),
+        "stl" => {
+            let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+            let corners = read_stl_vertices(&bytes)?;
+            Ok(weld_triangles(&corners))
+        }
+        other => Err(format!(
+            "a polygon mesh is read from OBJ or STL, not '{other}'"
+        )),
+    }
+}
+
+/// The triangles of `corners` (three per triangle) with equal vertices merged.
+fn weld_triangles(corners: &[Vector3<f64>]) -> PolygonMesh {
+    let mut index: HashMap<[u64; 3], usize> = HashMap::new();
+    let mut out = PolygonMesh::default();
+    for t in corners.chunks_exact(3) {
+        let face = t
+            .iter()
+            .map(|p| {
+                let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+                *index.entry(key).or_insert_with(|| {
+                    out.vertices.push(*p);
+                    out.vertices.len() - 1
+                })
+            })
+            .collect();
+        out.faces.push(face);
+    }
+    out
+}
+
+fn read_obj_polygons(path: &Path) -> Result<PolygonMesh, String> {
+    let opts = tobj::LoadOptions {
+        triangulate: false,
+        single_index: false,
+        ..Default::default()
+    };
+    let file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let mut reader = std::io::BufReader::new(file);
+    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| Ok((Vec::new(), HashMap::new())))
+        .map_err(|e| format!("OBJ: {e}"))?;
+    let mut out = PolygonMesh::default();
+    for m in models {
+        let base = out.vertices.len();
+        let p = &m.mesh.positions;
+        out.vertices
+            .extend(p.chunks_exact(3).map(|c| Vector3::new(c[0], c[1], c[2])));
+        let idx = &m.mesh.indices;
+        let arities: Vec<usize> = if m.mesh.face_arities.is_empty() {
+            vec![3; idx.len() / 3]
+        } else {
+            m.mesh.face_arities.iter().map(|a| *a as usize).collect()
+        };
+        let mut at = 0;
+        for a in arities {
+            let Some(face) = idx.get(at..at + a) else {
+                return Err("OBJ: a face indexes past the index list".into());
+            };
+            out.faces
+                .push(face.iter().map(|i| base + *i as usize).collect());
+            at += a;
+        }
+    }
+    if out.faces.iter().flatten().any(|&i| i >= out.vertices.len()) {
+        return Err("a face indexes a vertex that does not exist".into());
+    }
+    Ok(out)
+}
+
 /// Reads a Wavefront OBJ file (all its objects, faces triangulated; materials ignored).
 fn read_obj(path: &Path) -> Result<TriangleMesh, String> {
     let opts = tobj::LoadOptions {
@@ -432,5 +521,38 @@ mod tests {
         let v = m.vertices[1];
         assert!((v - Vector3::new(0.1, 0.0, 0.01)).norm() < 1e-12, "{v}");
         assert!(read_collada("<a/>").unwrap_err().contains("not a COLLADA"));
+    }
+}
+
+#[cfg(test)]
+mod polygon_tests {
+    use super::*;
+
+    #[test]
+    fn obj_quads_stay_quads_and_stl_triangles_share_vertices() {
+        let dir = std::env::temp_dir().join(format!("postura-poly-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let obj = dir.join("q.obj");
+        std::fs::write(
+            &obj,
+            "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nf 1 2 3 4\nf 1 2 5\n",
+        )
+        .unwrap();
+        let m = read_polygon_mesh(&obj).unwrap();
+        assert_eq!(m.vertices.len(), 5);
+        assert_eq!(m.faces, vec![vec![0, 1, 2, 3], vec![0, 1, 4]]);
+        // Two ASCII STL triangles sharing an edge: 4 distinct vertices.
+        let stl = dir.join("t.stl");
+        std::fs::write(
+            &stl,
+            "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 1 1 0\nendloop\nendfacet\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 1 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n",
+        )
+        .unwrap();
+        let m = read_polygon_mesh(&stl).unwrap();
+        assert_eq!(m.vertices.len(), 4);
+        assert_eq!(m.faces.len(), 2);
+        assert_eq!(m.faces[0][0], m.faces[1][0]);
+        assert!(read_polygon_mesh(&dir.join("x.dae")).is_err());
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -59,6 +59,7 @@ pub mod function;
 pub mod geometry;
 mod graph;
 mod rotation_log;
+pub mod star_mesh;
 pub mod surface;
 mod tape;
 
@@ -70,4 +71,5 @@ pub use expr::{
 pub use function::{ExprFunction, GraphFunction, InputMode};
 pub use geometry::{Frame, Point, Vector, Wrench};
 pub use graph::{Graph, Kind, NodeId};
+pub use star_mesh::{StarMesh, StarMeshError};
 pub use surface::{surface_frame, Surface, SurfaceFrameValue};

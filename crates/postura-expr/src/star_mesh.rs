@@ -282,7 +282,7 @@ impl StarMesh {
             radius,
             tol: NEWTON_TOL * radius,
         };
-        mesh.tess = (0..mesh.patches.len())
+        let samples: Vec<Eval> = (0..mesh.patches.len())
             .flat_map(|pi| {
                 let m = &mesh;
                 (0..TESS_SIDE * TESS_SIDE).map(move |k| {
@@ -290,9 +290,9 @@ impl StarMesh {
                     m.eval(pi, u, w)
                 })
             })
-            .map(|e| e.p)
             .collect();
-        if let Some((face, reason)) = mesh.star_convexity_failure(&quads, &parent) {
+        mesh.tess = samples.iter().map(|e| e.p).collect();
+        if let Some((face, reason)) = mesh.star_convexity_failure(&quads, &parent, &samples) {
             return Err(StarMeshError::NotStarConvex {
                 face,
                 vertices: faces[face].clone(),
@@ -370,11 +370,13 @@ impl StarMesh {
     }
 
     /// The first input face (smallest index) over which the subdivided control mesh or the
-    /// tessellated limit surface is seen from behind, with the reason.
+    /// tessellated limit surface (evaluations `samples` at the tessellation points) is seen
+    /// from behind, with the reason.
     fn star_convexity_failure(
         &self,
         quads: &[[usize; 4]],
         parent: &[usize],
+        samples: &[Eval],
     ) -> Option<(usize, String)> {
         let c = self.centre;
         let mut first: Option<(usize, String)> = None;
@@ -394,14 +396,14 @@ impl StarMesh {
             }
         }
         for (pi, patch) in self.patches.iter().enumerate() {
-            for k in 0..TESS_SIDE * TESS_SIDE {
-                let (u, w) = tess_param(k);
-                let e = self.eval(pi, u, w);
+            let per = TESS_SIDE * TESS_SIDE;
+            for e in &samples[pi * per..(pi + 1) * per] {
                 let r = e.p - c;
                 if r.dot(&e.normal) <= 1e-9 * r.norm() {
                     note(patch.face, &|| {
                         format!(
-                            "the normal of its limit surface at {:?} points away from the centre",
+                            "the normal of its limit surface at {:?} points away from (or across) the \
+                             ray from the centre",
                             e.p.as_slice()
                         )
                     });
@@ -1139,15 +1141,22 @@ fn limit_normal(n: usize, p: &[V3]) -> V3 {
 /// at (0, 0)) at (u, w) ∈ [0, 1]²: subdivides around the vertex k times, k = ⌊−log₂
 /// max(u, w)⌋, and evaluates the regular sub-patch of level k + 1 holding (u, w)
 /// (derivatives scaled by 2^(k+1)). The points are re-centred on the vertex's limit point
-/// at every level so that the shrinking neighbourhoods keep their relative precision of
-/// the point, the first derivatives and the normal. Below 2^-MAX_DEPTH the point is the
-/// innermost level's sub-patch extended to (u, w) (the limit point to far below rounding)
-/// and the normal the limit-tangent normal.
+/// at every level so that the shrinking neighbourhoods keep the relative precision of the
+/// point, the first derivatives and the normal.
 ///
-/// The second derivatives lose relative precision like 2^k at depth k (they are a
-/// smaller order than the points they are computed from), so beyond depth CURV_DEPTH
-/// the shape operator is the one at the point of depth CURV_DEPTH along the same
-/// parametric ray ((1, 1) at the vertex itself), where it is still precise to ~10⁻⁸.
+/// At the vertex itself (u = w = 0) the point is its limit position and the normal the
+/// limit-tangent normal (masks); below 2^-MAX_DEPTH the point is the innermost level's
+/// sub-patch extended to (u, w) (the limit point to far below rounding) with the
+/// limit-tangent normal. The parametrization is singular at the vertex (P_u, P_w → 0 or
+/// ∞ unless N = 4); P_u, P_w there are those of the extended sub-patch, spanning the
+/// tangent plane, for Newton's method.
+///
+/// The second derivatives lose relative precision like 2^k at depth k (they are of a
+/// smaller order than the points they are computed from), so beyond depth CURV_DEPTH the
+/// shape operator is the one at the point of depth CURV_DEPTH on the same parametric ray
+/// ((1, 1) at the vertex itself), where it is still precise to ~10⁻⁸: the normal's
+/// derivative is not exact within 2^-CURV_DEPTH (in parameter) of an extraordinary vertex,
+/// where it is not continuous anyway.
 fn eval_ring(n: usize, ctrl: &[V3], u: f64, w: f64) -> Eval {
     let mut pts = ctrl.to_vec();
     let mut offset = V3::zeros();
@@ -1159,18 +1168,15 @@ fn eval_ring(n: usize, ctrl: &[V3], u: f64, w: f64) -> Eval {
         *offset += l;
     };
     recentre(&mut pts, &mut offset);
+    let at_vertex = u.max(w) <= 0.0;
+    let max_depth = if at_vertex { CURV_DEPTH } else { MAX_DEPTH };
     let (mut su, mut sw) = (u, w);
     let mut depth = 0;
     let mut curv_level: Option<(Vec<V3>, f64, f64)> = None;
-    while su.max(sw) < 0.5 && depth < MAX_DEPTH {
+    while su.max(sw) < 0.5 && depth < max_depth {
         if depth == CURV_DEPTH {
             let m = su.max(sw);
-            let (cu, cw) = if m > 0.0 {
-                (0.75 * su / m, 0.75 * sw / m)
-            } else {
-                (0.75, 0.75)
-            };
-            curv_level = Some((pts.clone(), cu, cw));
+            curv_level = Some((pts.clone(), 0.75 * su / m, 0.75 * sw / m));
         }
         pts = subdivide_ring(n, &pts);
         recentre(&mut pts, &mut offset);
@@ -1179,6 +1185,13 @@ fn eval_ring(n: usize, ctrl: &[V3], u: f64, w: f64) -> Eval {
         depth += 1;
     }
     let mut e = eval_sub_patch(n, &pts, su, sw, depth);
+    if at_vertex {
+        // The points are re-centred on the limit point: it is the offset.
+        e.p = offset;
+        e.normal = limit_normal(n, &pts);
+        e.shape = eval_sub_patch(n, &pts, 0.75, 0.75, depth).shape;
+        return e;
+    }
     e.p += offset;
     if su.max(sw) < 0.5 {
         e.normal = limit_normal(n, &pts);
@@ -1237,7 +1250,7 @@ impl DirectionGrid {
     /// per cell (the cap through its corners), a patch listed in a cell when they meet.
     fn build(mesh: &StarMesh) -> DirectionGrid {
         let np = mesh.patches.len();
-        let res = (((np as f64) / 6.0).sqrt().ceil() as usize).clamp(1, 48);
+        let res = ((2.0 * (np as f64 / 6.0).sqrt()).ceil() as usize).clamp(2, 64);
         let per = TESS_SIDE * TESS_SIDE;
         let cones: Vec<(V3, f64)> = (0..np)
             .map(|pi| {
@@ -1257,17 +1270,48 @@ impl DirectionGrid {
                 }
             })
             .collect();
-        let mut cells = vec![Vec::new(); 6 * res * res];
-        for (ci, cell) in cells.iter_mut().enumerate() {
-            let (axis, r) = Self::cell_cone(res, ci);
-            for (pi, (pa, pr)) in cones.iter().enumerate() {
-                let sum = r + pr;
-                if sum >= PI || axis.dot(pa) >= sum.cos() {
-                    cell.push(pi);
+        // Per patch, a search over neighbouring cells from the cell of its axis: the cells
+        // meeting its cap are connected and all pass the test.
+        let ncell = 6 * res * res;
+        let cell_cones: Vec<(V3, f64)> = (0..ncell).map(|ci| Self::cell_cone(res, ci)).collect();
+        let mut cells = vec![Vec::new(); ncell];
+        let mut seen = vec![usize::MAX; ncell];
+        let mut stack = Vec::new();
+        for (pi, &(pa, pr)) in cones.iter().enumerate() {
+            if pr >= PI {
+                cells.iter_mut().for_each(|c| c.push(pi));
+                continue;
+            }
+            let start = Self::cell_index(res, &pa);
+            seen[start] = pi;
+            stack.push(start);
+            while let Some(ci) = stack.pop() {
+                let (ca, cr) = cell_cones[ci];
+                let sum = cr + pr;
+                if sum < PI && ca.dot(&pa) < sum.cos() {
+                    continue;
+                }
+                cells[ci].push(pi);
+                for nb in Self::neighbours(res, ci) {
+                    if seen[nb] != pi {
+                        seen[nb] = pi;
+                        stack.push(nb);
+                    }
                 }
             }
         }
         DirectionGrid { res, cells }
+    }
+
+    /// The four cells across the edges of cell `ci` (across cube faces too).
+    fn neighbours(res: usize, ci: usize) -> [usize; 4] {
+        let face = ci / (res * res);
+        let (i, j) = (ci % res, (ci / res) % res);
+        let step = 2.0 / res as f64;
+        let s = -1.0 + (i as f64 + 0.5) * step;
+        let t = -1.0 + (j as f64 + 0.5) * step;
+        [(s + step, t), (s - step, t), (s, t + step), (s, t - step)]
+            .map(|(a, b)| Self::cell_index(res, &Self::face_dir(face, a, b)))
     }
 
     /// The direction of point (s, t) ∈ [−1, 1]² of cube face `face` (2k + 1 when negative
@@ -1303,6 +1347,11 @@ impl DirectionGrid {
 
     /// The cell of unit direction d.
     fn cell_of(&self, d: &V3) -> usize {
+        Self::cell_index(self.res, d)
+    }
+
+    /// The cell of unit direction d in a cube map of res × res cells per face.
+    fn cell_index(res: usize, d: &V3) -> usize {
         let a = d.abs();
         let k = if a.x >= a.y && a.x >= a.z {
             0
@@ -1314,8 +1363,8 @@ impl DirectionGrid {
         let (ia, ib) = FACE_AXES[k];
         let face = 2 * k + usize::from(d[k] < 0.0);
         let m = a[k];
-        let idx = |x: f64| (((x / m + 1.0) / 2.0 * self.res as f64) as usize).min(self.res - 1);
-        face * self.res * self.res + idx(d[ib]) * self.res + idx(d[ia])
+        let idx = |x: f64| (((x / m + 1.0) / 2.0 * res as f64) as usize).min(res - 1);
+        face * res * res + idx(d[ib]) * res + idx(d[ia])
     }
 }
 
@@ -2021,5 +2070,63 @@ mod tests {
         assert!(p.x.is_nan() && jp[0].is_nan() && n.x.is_nan() && jn[0].is_nan());
         let pts = m.sample_points(50);
         assert!(pts.iter().all(|p| p.norm() <= m.bounding_radius()));
+    }
+
+    /// The icosahedron with every triangle split `level` times into four, projected on the
+    /// unit sphere.
+    fn icosphere(level: usize) -> Mesh {
+        let (mut v, mut f) = icosahedron();
+        for p in v.iter_mut() {
+            *p = p.normalize();
+        }
+        for _ in 0..level {
+            let mut mid: HashMap<(usize, usize), usize> = HashMap::new();
+            let mut nf = Vec::new();
+            for t in &f {
+                let mut m = [0; 3];
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    m[k] = *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                        v.push((v[a] + v[b]).normalize());
+                        v.len() - 1
+                    });
+                }
+                nf.push(vec![t[0], m[0], m[2]]);
+                nf.push(vec![t[1], m[1], m[0]]);
+                nf.push(vec![t[2], m[2], m[1]]);
+                nf.push(vec![m[0], m[1], m[2]]);
+            }
+            f = nf;
+        }
+        (v, f)
+    }
+
+    #[test]
+    fn lookup_is_conservative_and_larger_meshes_work() {
+        let start = std::time::Instant::now();
+        let (v, f) = icosphere(2);
+        assert_eq!(f.len(), 320);
+        let m = build((v, f), V3::new(0.01, 0.02, -0.03));
+        let built = start.elapsed();
+        assert_eq!(m.patches.len(), 320 * 3 * 4);
+        for (name, m) in test_meshes().into_iter().chain([("icosphere", m)]) {
+            for d in fibonacci(400) {
+                let mut best = (f64::NEG_INFINITY, 0, 0.0, 0.0, 0.0);
+                for &pi in &m.lookup.cells[m.lookup.cell_of(&d)] {
+                    m.scan_patch(pi, &d, &mut best);
+                }
+                assert!(best.0 > -1e-9, "{name}: no candidate triangle for {d:?}");
+                let hit = m.cast(&d);
+                assert!(hit.converged, "{name}: {d:?}");
+            }
+            if name == "icosphere" {
+                // The limit of a sphere-like mesh stays inside and close to the sphere
+                // (Catmull–Clark shrinks a coarse triangle mesh by a few per cent).
+                for p in m.sample_points(300) {
+                    assert!(p.norm() < 1.0 && p.norm() > 0.95, "{}", p.norm());
+                }
+            }
+        }
+        eprintln!("icosphere (320 triangles, 3840 patches) built in {built:?}");
     }
 }

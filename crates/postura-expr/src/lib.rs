@@ -21,7 +21,8 @@
 //! [`Wrench`] defined by expressions in reference frames, in a tree of frames rooted at
 //! [`Context::world`]; changes of frame are done for the user. Contact frames F(u) on
 //! parametric surfaces ([`surface`], eq. 26) are frames whose pose is a node on a
-//! surface-parameter variable.
+//! surface-parameter variable. A closed polygon mesh becomes a smooth S² surface through
+//! [`star_mesh`]: its Catmull–Clark limit surface, cast from a star centre.
 //!
 //! Any Scalar / Coordinate / Array expression becomes an SQP function on exactly the
 //! variables it depends on ([`Context::to_function`], [`Context::add_constraint`]; the

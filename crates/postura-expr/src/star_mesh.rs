@@ -209,7 +209,7 @@ struct Patch {
 }
 
 /// The patch across an edge and the quarter turn r of its (u, w) frame: a point (s, t) of
-/// the neighbouring cell laid out in this patch's frame is at [`rotate`](r, s, t) in the
+/// the neighbouring cell laid out in this patch's frame is at `rotate(r, s, t)` in the
 /// neighbour's own frame.
 #[derive(Debug, Clone, Copy)]
 struct Link {
@@ -2128,5 +2128,75 @@ mod tests {
             }
         }
         eprintln!("icosphere (320 triangles, 3840 patches) built in {built:?}");
+    }
+
+    #[test]
+    fn rays_converge_everywhere() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        // A long box seen from near one end, besides the test meshes.
+        let (mut v, f) = cube();
+        for p in v.iter_mut() {
+            p.x *= 8.0;
+            p.y *= 0.5;
+        }
+        let mut meshes = test_meshes();
+        meshes.push(("long box", build((v, f), V3::new(6.0, 0.1, 0.3))));
+        for (name, m) in meshes {
+            let mut dirs: Vec<V3> = (0..2000).map(|_| random_unit(&mut rng)).collect();
+            // Directions at and around the extraordinary vertices.
+            for pi in 0..m.patches.len() {
+                if m.patches[pi].valence == 4 {
+                    continue;
+                }
+                let d0 = (m.eval(pi, 0.0, 0.0).p - m.centre).normalize();
+                let (t1, t2) = tangents(&d0);
+                for eps in [1e-2, 1e-4, 1e-7, 1e-10, 1e-13, 0.0] {
+                    let a: f64 = rng.gen_range(0.0..2.0 * PI);
+                    dirs.push((d0 + eps * (a.cos() * t1 + a.sin() * t2)).normalize());
+                }
+            }
+            for d in dirs {
+                let h = m.cast(&d);
+                assert!(h.converged, "{name}: {d:?}");
+                assert!((m.centre + h.alpha * d - h.eval.p).norm() <= 1e-12 * m.radius);
+            }
+        }
+    }
+
+    #[test]
+    fn jacobians_match_finite_differences_near_extraordinary_vertices() {
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for (name, m) in test_meshes() {
+            let mut worst = [0.0f64; 2];
+            for pi in 0..m.patches.len() {
+                if m.patches[pi].valence == 4 {
+                    continue;
+                }
+                let d0 = (m.eval(pi, 0.0, 0.0).p - m.centre).normalize();
+                let (t1, t2) = tangents(&d0);
+                for eps in [1e-1, 1e-2, 1e-3] {
+                    let a: f64 = rng.gen_range(0.0..2.0 * PI);
+                    let d = (d0 + eps * (a.cos() * t1 + a.sin() * t2)).normalize();
+                    let (_, jp, _, jn) = m.ray_point(&d);
+                    // The step shrinks with the distance to the vertex, the scale on which
+                    // the curvature varies there.
+                    let h = eps * 1e-4;
+                    let delta = random_unit(&mut rng);
+                    let (pp, _, np, _) = m.ray_point(&(d + h * delta).normalize());
+                    let (pm, _, nm, _) = m.ray_point(&(d - h * delta).normalize());
+                    let ep = ((pp - pm) / (2.0 * h) - jp * delta).norm() / jp.norm();
+                    let en = ((np - nm) / (2.0 * h) - jn * delta).norm() / jn.norm().max(1e-3);
+                    assert!(
+                        ep < 1e-6 && en < 1e-6,
+                        "{name}: {ep} {en} at {eps} from a vertex"
+                    );
+                    worst = [worst[0].max(ep), worst[1].max(en)];
+                }
+            }
+            eprintln!(
+                "{name}: near extraordinary vertices, worst Jacobian errors p {:.1e} n {:.1e}",
+                worst[0], worst[1]
+            );
+        }
     }
 }

@@ -38,9 +38,17 @@
 //!
 //! **Derivatives** by the implicit function theorem: differentiating P(u, w) − α v = c,
 //! [P_u P_w −v] d(u, w, α)/dv = α I, so dp/dv = α (I − v nᵀ / (n·v)) (the displacement of
-//! α v projected along v onto the tangent plane) and dn/dv = n_u du/dv + n_w dw/dv, with
-//! n_u, n_w from the exact second derivatives of the patch. Both vanish along v, so they
-//! are the derivatives of p(v/|v|) and n(v/|v|).
+//! α v projected along v onto the tangent plane) and dn/dv = n_u du/dv + n_w dw/dv
+//! = W dp/dv, with n_u, n_w from the exact second derivatives of the patch and W the
+//! shape operator (dp ↦ dn on the tangent plane). Both vanish along v, so they are the
+//! derivatives of p(v/|v|) and n(v/|v|).
+//!
+//! **Limits**: the star-convexity check samples the limit surface (5 × 5 points per patch
+//! and the triangles between them); it is not a proof. Within 2⁻²⁴ in patch parameter of an
+//! extraordinary vertex the second derivatives computed by subdivision lose precision, so
+//! the shape operator there is taken at the point 2⁻²⁴ away on the same parametric ray
+//! (at the vertex itself, where the surface is only C¹ and dn/dv does not exist, on the
+//! diagonal); the point, the normal and dp/dv stay exact there.
 
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashMap;
@@ -318,8 +326,9 @@ impl StarMesh {
     /// Only the direction of v matters (v nonzero; a zero or non-finite v gives NaN): the
     /// Jacobians are those of p(v/|v|) and n(v/|v|), so they vanish along v and, for a
     /// unit v, act on its tangent directions as the derivative on the sphere. At the
-    /// direction of an extraordinary vertex itself the surface is only C¹ and dn/dv is
-    /// not defined; it is then the value on the innermost regular sub-patch evaluated.
+    /// direction of an extraordinary vertex itself the surface is only C¹ and dn/dv does
+    /// not exist; the one returned there (and within 2⁻²⁴ in patch parameter of it) uses
+    /// the curvature of a point 2⁻²⁴ away (module docs, Limits).
     pub fn ray_point(
         &self,
         v: &Vector3<f64>,
@@ -2056,6 +2065,19 @@ mod tests {
         );
         let e = StarMesh::new(v.clone(), f.clone(), V3::new(f64::NAN, 0.0, 0.0)).unwrap_err();
         assert_eq!(e, StarMeshError::NonFiniteCentre);
+        // Two nested cubes, both facing outward: every face faces the centre, but the
+        // surface wraps it twice.
+        let mut v2 = v.clone();
+        v2.extend(v.iter().map(|p| p * 0.5));
+        let mut f2 = f.clone();
+        f2.extend(
+            f.iter()
+                .map(|face| face.iter().map(|&i| i + 8).collect::<Vec<_>>()),
+        );
+        match StarMesh::new(v2, f2, V3::zeros()).unwrap_err() {
+            StarMeshError::NotSimple { turns } => assert!((turns - 2.0).abs() < 1e-6),
+            e => panic!("{e}"),
+        }
     }
 
     #[test]

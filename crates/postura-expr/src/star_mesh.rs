@@ -1851,6 +1851,19 @@ mod tests {
             let (mut worst_p, mut worst_n): (f64, f64) = (0.0, 0.0);
             for d in dirs {
                 let (_, jp, _, jn) = m.ray_point(&d);
+                // The same as solving [P_u P_w −v] d(u, w, α)/dv = α I directly.
+                let hit = m.cast(&d);
+                let e = hit.eval;
+                let mi = Matrix3::from_columns(&[e.du, e.dw, -d])
+                    .try_inverse()
+                    .unwrap();
+                let (du_dv, dw_dv) = (hit.alpha * mi.row(0), hit.alpha * mi.row(1));
+                let n = e.du.cross(&e.dw);
+                let proj = Matrix3::identity() - n * n.transpose() / n.norm_squared();
+                let n_u = proj * (e.duu.cross(&e.dw) + e.du.cross(&e.duw)) / n.norm();
+                let n_w = proj * (e.duw.cross(&e.dw) + e.du.cross(&e.dww)) / n.norm();
+                assert!((e.du * du_dv + e.dw * dw_dv - jp).norm() < 1e-9 * jp.norm());
+                assert!((n_u * du_dv + n_w * dw_dv - jn).norm() < 1e-9 * jn.norm().max(1.0));
                 assert!(
                     (jp * d).norm() < 1e-9 * jp.norm()
                         && (jn * d).norm() < 1e-9 * jn.norm().max(1.0)

@@ -395,6 +395,13 @@ class Scene:
         elif kind == "superellipsoid":
             radii = _vec(o["radii"], f"{at}.radii")
             m = _superellipsoid(trimesh, radii, _vec(o["exponents"], f"{at}.exponents", 2))
+        elif kind == "smooth_mesh":
+            # The Catmull–Clark limit surface's patches as quads, two triangles each.
+            quads = np.array(
+                [[_vec(p, f"{at}.quads[{k}]") for p in q] for k, q in enumerate(o["quads"])]
+            ).reshape(-1, 4, 3)
+            faces = np.array([[4 * k, 4 * k + 1, 4 * k + 2, 4 * k, 4 * k + 2, 4 * k + 3] for k in range(len(quads))])
+            m = trimesh.Trimesh(vertices=quads.reshape(-1, 3), faces=faces.reshape(-1, 3), process=False)
         elif kind == "mesh":
             pts = np.array([_vec(p, f"{at}.vertices[{k}]") for k, p in enumerate(o["vertices"])])
             m = _convex_hull(trimesh, pts)

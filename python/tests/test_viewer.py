@@ -157,6 +157,7 @@ def test_every_environment_type(viser, default_solution):
         {"type": "segment", "half_length": 0.4},
         {"type": "superellipsoid", "radii": [0.3, 0.2, 0.4], "exponents": [4.0, 2.5]},
         {"type": "mesh", "vertices": [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0.1]]},
+        {"type": "smooth_mesh", "quads": [[[0, 0, 0], [0.1, 0, 0], [0.1, 0.1, 0], [0, 0.1, 0]]]},
     ]
     d["environment"] += [dict(o, name=f"o{k}", **place) for k, o in enumerate(objects)]
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
@@ -172,6 +173,9 @@ def test_every_environment_type(viser, default_solution):
     x, y, z = (surface.vertices / [0.3, 0.2, 0.4]).T
     f = (np.abs(x) ** 4 + np.abs(y) ** 4) ** (2.5 / 4) + np.abs(z) ** 2.5
     np.testing.assert_allclose(f, 1.0, atol=1e-9)
+    # A smooth mesh's patches are drawn as two triangles each.
+    smooth = next(o["mesh"] for o in scene.solids if o["name"] == "o7")
+    assert len(smooth.faces) == 2
     with pytest.raises(ValueError, match="unknown object type"):
         pv.Scene(dict(d, environment=[{"type": "torus"}]))
 

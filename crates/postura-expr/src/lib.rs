@@ -73,4 +73,4 @@ pub use function::{ExprFunction, GraphFunction, InputMode};
 pub use geometry::{Frame, Point, Vector, Wrench};
 pub use graph::{Graph, Kind, NodeId};
 pub use star_mesh::{StarMesh, StarMeshError};
-pub use surface::{surface_frame, Surface, SurfaceFrameValue};
+pub use surface::{surface_frame, MeshSurface, Surface, SurfaceFrameValue};

@@ -366,6 +366,16 @@ impl StarMesh {
             .collect()
     }
 
+    /// The limit surface as quads for drawing: each patch's corners, (0, 0), (1, 0),
+    /// (1, 1), (0, 1) in its (u, w), counter-clockwise seen from outside.
+    pub fn patch_corners(&self) -> Vec<[Vector3<f64>; 4]> {
+        (0..self.patches.len())
+            .map(|pi| {
+                [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(u, w)| self.eval(pi, u, w).p)
+            })
+            .collect()
+    }
+
     /// Evaluates patch `pi` at (u, w) ∈ [0, 1]².
     fn eval(&self, pi: usize, u: f64, w: f64) -> Eval {
         let patch = &self.patches[pi];

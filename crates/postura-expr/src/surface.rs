@@ -11,6 +11,7 @@
 //! | [`Surface::Capsule`] | S² | unit v | the ray from the centre along v on the capsule |
 //! | [`Surface::Cylinder`] | R² (s boxed in [−h, h]) | (s, θ) | (ρ cos θ, ρ sin θ, s) |
 //! | [`Surface::Segment`] | R (boxed in [−h, h]) | s | (s, 0, 0) |
+//! | [`Surface::Mesh`] | S² | unit v | the ray from the star centre c along v on the Catmull–Clark limit surface ([`StarMesh`]) |
 //!
 //! On the S² surfaces (closed and star-convex from the origin of their frame) the point is
 //! where the ray from the origin along v meets the surface and the normal is ∇S/‖∇S‖
@@ -29,12 +30,14 @@ use crate::expr::{AsNode, Transformation, Variable};
 use crate::function::ExprFunction;
 use crate::geometry::Frame;
 use crate::graph::Kind;
+use crate::star_mesh::StarMesh;
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 use postura_manifold::{make, ManifoldRef};
 use postura_sqp::Args;
+use std::sync::Arc;
 
 /// A parametric surface, written in its own frame (see the module table).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Surface {
     /// The plane z = 0, bounded to |a| ≤ half_extents[0], |b| ≤ half_extents[1] if given.
     Plane {
@@ -74,6 +77,20 @@ pub enum Surface {
         /// Half length h.
         half_length: f64,
     },
+    /// The Catmull–Clark limit surface of a closed mesh, star-convex from its centre
+    /// ([`StarMesh`]): the point is where the ray from the centre along v meets it.
+    Mesh(MeshSurface),
+}
+
+/// A shared [`StarMesh`] as a surface (compared by identity: two surfaces are equal when
+/// they are the same mesh).
+#[derive(Debug, Clone)]
+pub struct MeshSurface(pub Arc<StarMesh>);
+
+impl PartialEq for MeshSurface {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 /// The value of F(u) and its derivative: the origin O and rotation [x y z] (surface
@@ -99,6 +116,7 @@ impl Surface {
             Surface::Capsule { .. } => "capsule",
             Surface::Cylinder { .. } => "cylinder",
             Surface::Segment { .. } => "segment",
+            Surface::Mesh(_) => "smooth_mesh",
         }
     }
 
@@ -111,7 +129,7 @@ impl Surface {
                 Err(format!("{what} must be positive and finite, got {x}"))
             }
         };
-        match *self {
+        match self.clone() {
             Surface::Plane { half_extents } => {
                 if let Some([a, b]) = half_extents {
                     pos(a, "half extent")?;
@@ -143,6 +161,7 @@ impl Surface {
                 pos(half_length, "half length")
             }
             Surface::Segment { half_length } => pos(half_length, "half length"),
+            Surface::Mesh(_) => Ok(()),
         }
     }
 
@@ -158,7 +177,7 @@ impl Surface {
     /// Simple bounds on u (lower, upper), when the surface has edges.
     pub fn bounds(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         let inf = f64::INFINITY;
-        match *self {
+        match self.clone() {
             Surface::Plane {
                 half_extents: Some([a, b]),
             } => Some((vec![-a, -b], vec![a, b])),
@@ -173,7 +192,7 @@ impl Surface {
     /// The parameter whose point is nearest `p` (surface frame) on the plane, cylinder
     /// and segment, and the ray through `p` on the S² surfaces: a starting value for u.
     pub fn parameter_near(&self, p: &Vector3<f64>) -> Vec<f64> {
-        match *self {
+        match self.clone() {
             Surface::Plane { half_extents } => match half_extents {
                 Some([a, b]) => vec![p.x.clamp(-a, a), p.y.clamp(-b, b)],
                 None => vec![p.x, p.y],
@@ -187,6 +206,15 @@ impl Surface {
                 vec![p.z.clamp(-half_length, half_length), th]
             }
             Surface::Segment { half_length } => vec![p.x.clamp(-half_length, half_length)],
+            Surface::Mesh(m) => {
+                let d = p - m.0.centre();
+                let n = d.norm();
+                if n > 1e-12 && n.is_finite() {
+                    (d / n).as_slice().to_vec()
+                } else {
+                    vec![0.0, 0.0, 1.0]
+                }
+            }
             _ => {
                 let n = p.norm();
                 if n > 1e-12 && n.is_finite() {
@@ -201,7 +229,7 @@ impl Surface {
     /// F(u) and its derivative with respect to the representation coordinates of u (for
     /// S², the ambient R³ coordinates of v; only its tangent directions matter).
     pub fn frame(&self, u: &[f64]) -> SurfaceFrameValue {
-        match *self {
+        match self.clone() {
             Surface::Plane { .. } => SurfaceFrameValue {
                 origin: Vector3::new(u[0], u[1], 0.0),
                 rotation: Matrix3::identity(),
@@ -256,8 +284,11 @@ impl Surface {
 
     /// Point p(v̂), normal n(v̂) and their Jacobians with respect to v̂ (unit).
     fn ray_point(&self, v: &Vector3<f64>) -> PointNormal {
+        if let Surface::Mesh(m) = self {
+            return m.0.ray_point(v);
+        }
         let id = Matrix3::identity();
-        match *self {
+        match self.clone() {
             Surface::Sphere { radius } => (v * radius, id * radius, *v, id),
             Surface::Superellipsoid { radii, r, t } => {
                 let se = SuperG { radii, r, t };
@@ -423,7 +454,7 @@ pub fn surface_frame(
     let ctx = surface_frame.context();
     let node = SurfaceFrameNode {
         name: name.to_string(),
-        surface: *surface,
+        surface: surface.clone(),
     };
     let pose: Transformation = match m.repr_size() {
         1 => ctx.function(node, &[&u.as_scalar()? as &dyn AsNode])?,

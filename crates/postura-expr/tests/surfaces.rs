@@ -29,6 +29,7 @@ fn implicit(s: &Surface, p: &Vector3<f64>) -> f64 {
         }
         Surface::Cylinder { radius, .. } => p.x.hypot(p.y) - radius,
         Surface::Segment { .. } => p.y.hypot(p.z),
+        Surface::Mesh(_) => unreachable!("a mesh has no closed-form implicit function"),
     }
 }
 
@@ -117,9 +118,49 @@ fn surface_points_lie_on_the_surface_and_normals_match_the_implicit_gradient() {
     }
 }
 
+/// The Catmull–Clark limit surface of a cube of half side 0.3 with one corner pulled out
+/// (irregular, valence-3 corners), cast from a centre off its middle.
+fn rounded_cube() -> Surface {
+    let mut v: Vec<Vector3<f64>> = (0..8)
+        .map(|k| {
+            let s = |b: usize| if k & b == 0 { -0.3 } else { 0.3 };
+            Vector3::new(s(1), s(2), s(4))
+        })
+        .collect();
+    v[7] *= 1.4;
+    let faces = vec![
+        vec![0, 2, 3, 1],
+        vec![4, 5, 7, 6],
+        vec![0, 1, 5, 4],
+        vec![2, 6, 7, 3],
+        vec![0, 4, 6, 2],
+        vec![1, 3, 7, 5],
+    ];
+    let m = postura_expr::StarMesh::new(v, faces, Vector3::new(0.02, -0.03, 0.01)).unwrap();
+    Surface::Mesh(postura_expr::MeshSurface(std::sync::Arc::new(m)))
+}
+
+#[test]
+fn mesh_surface_points_are_on_their_rays_and_normals_are_outward() {
+    let s = rounded_cube();
+    assert_eq!(s.kind_name(), "smooth_mesh");
+    let Surface::Mesh(m) = &s else { unreachable!() };
+    let c = m.0.centre();
+    for u in parameters(&s) {
+        let f = s.frame(&u);
+        let d = f.origin - c;
+        let v = Vector3::new(u[0], u[1], u[2]);
+        assert!(d.cross(&v).norm() < 1e-10 && d.dot(&v) > 0.0, "{u:?}");
+        assert!(d.dot(&f.rotation.column(2)) > 0.0, "{u:?}: normal inward");
+        // The starting parameter of a point is its ray.
+        let back = s.parameter_near(&f.origin);
+        assert!((Vector3::new(back[0], back[1], back[2]) - v).norm() < 1e-9);
+    }
+}
+
 #[test]
 fn surface_frames_match_finite_differences_through_the_retraction() {
-    for s in surfaces() {
+    for s in surfaces().into_iter().chain([rounded_cube()]) {
         for u in parameters(&s) {
             let ctx = Context::new();
             let v = ctx.variable(VariableId(0), "u", s.manifold(), &u).unwrap();

@@ -92,6 +92,7 @@ fn surface_hull(surface: &Surface) -> Option<ConvexShape> {
                     .map(|s| Vector3::new(radius * a.cos(), radius * a.sin(), s * half_length))
             })
             .collect(),
+        Surface::Mesh(m) => m.0.sample_points(HULL_DIRECTIONS),
         Surface::Plane { .. } | Surface::Segment { .. } => return None,
     };
     ConvexShape::hull(&points)

@@ -427,6 +427,17 @@ fn surface_json(surface: &postura_expr::Surface, placement: &Isometry3<f64>) -> 
             j["half_length"] = json!(half_length);
         }
         Surface::Segment { half_length } => j["half_length"] = json!(half_length),
+        Surface::Mesh(m) => {
+            // The limit surface as quads (each patch's corners), in the object's frame.
+            let c = m.0.centre();
+            j["star_center"] = json!([c.x, c.y, c.z]);
+            let quads: Vec<serde_json::Value> =
+                m.0.patch_corners()
+                    .iter()
+                    .map(|q| json!(q.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()))
+                    .collect();
+            j["quads"] = serde_json::Value::Array(quads);
+        }
     }
     j
 }

@@ -64,7 +64,7 @@ pub fn contact_surface(spec: &PostureSpec, oi: usize) -> Result<(Surface, Isomet
             ConvexShape::Box { .. } => not("a box"),
             ConvexShape::Hull(_) => not("a convex mesh"),
         },
-        EnvShape::Surface { surface, placement } => Ok((*surface, *placement)),
+        EnvShape::Surface { surface, placement } => Ok((surface.clone(), *placement)),
     }
 }
 

@@ -14,7 +14,14 @@ use postura_expr::Surface;
 /// Distance off the surface (first order for the superellipsoid), the excess past its
 /// edges, and the outward unit normal (`None` on a segment), at `p` in the surface frame.
 pub(crate) fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vector3<f64>>) {
-    match *s {
+    if let Surface::Mesh(m) = s {
+        // The limit surface where the ray from the star centre through p meets it: the
+        // distance from p along that ray (an upper bound of the distance to the surface,
+        // zero on it), and the normal there.
+        let (q, _, n, _) = m.0.ray_point(&(p - m.0.centre()));
+        return ((p - q).norm(), f64::NEG_INFINITY, Some(n));
+    }
+    match s.clone() {
         Surface::Plane { half_extents } => {
             let out = half_extents.map_or(f64::NEG_INFINITY, |[a, b]| {
                 (p.x.abs() - a).max(p.y.abs() - b)
@@ -70,6 +77,7 @@ pub(crate) fn implicit(s: &Surface, p: &Vector3<f64>) -> (f64, f64, Option<Vecto
             let c = Vector3::new(p.x.clamp(-half_length, half_length), 0.0, 0.0);
             ((p - c).norm(), f64::NEG_INFINITY, None)
         }
+        Surface::Mesh(_) => unreachable!("handled above"),
     }
 }
 

@@ -300,6 +300,56 @@ fn humanoid_holds_a_box_flat_between_its_palms() {
     }
 }
 
+/// Climbing the stack of cubes (Fig. 11): both feet and both hands on the mesh's limit
+/// surface, in equilibrium under torque limits and friction, clear of the 21 cubes.
+fn assert_climbs_the_stack(name: &str, root: Option<PathBuf>) {
+    let sol = solve_example(name, root);
+    let report = verify(&sol, &VerifyTolerances::default());
+    assert!(report.passed(), "{name}: {}", report.summary());
+    assert_eq!(
+        report
+            .checks
+            .iter()
+            .filter(|c| c.kind == CheckKind::EnvironmentCollision && c.subject.contains("cube_"))
+            .count(),
+        21,
+        "{name}: one collision check per cube"
+    );
+    assert_eq!(
+        report.of_kind(CheckKind::ContactOnSurface).count(),
+        4,
+        "{name}"
+    );
+    for c in &sol.contacts {
+        let s = c.surface.as_ref().expect("on the stack");
+        assert_eq!(
+            (s.object.as_str(), s.kind),
+            ("stack", "smooth_mesh"),
+            "{name}"
+        );
+        assert!(
+            (s.point_world - c.point_world).norm() < 1e-6,
+            "{name}: {}",
+            c.name
+        );
+        assert!(
+            (s.u.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9,
+            "{name}: u on S²"
+        );
+    }
+}
+
+#[test]
+fn humanoid_climbs_a_stack_of_cubes() {
+    assert_climbs_the_stack("humanoid_cube_stack.toml", None);
+}
+
+#[test]
+fn talos_climbs_a_stack_of_cubes() {
+    let Some(root) = shared_robots() else { return };
+    assert_climbs_the_stack("talos_cube_stack.toml", Some(root));
+}
+
 fn parse_err(text: &str) -> String {
     match parse_scenario(text, "bad.toml", &ScenarioOptions::default()) {
         Ok(spec) => match spec.build() {
@@ -369,6 +419,23 @@ fn bad_free_objects_are_refused_with_the_key_named() {
     let bad_face = format!("{ROBOT}[[object]]\nname = \"b\"\ntype = \"box\"\ncenter = [0.3, 0, 1]\nhalf_extents = [0.1, 0.1, 0.1]\n[[contact]]\nname = \"h\"\nlink = \"left_hand\"\ntype = \"surface\"\nsurface = \"b\"\nface = \"x\"\n");
     let e = parse_err(&bad_face);
     assert!(e.contains("'h'.face") && e.contains("unknown face"), "{e}");
+
+    // A mesh that is not star-convex from its centre (the centre outside it).
+    let outside = format!("{ROBOT}[[object]]\nname = \"m\"\ntype = \"smooth_mesh\"\nvertices = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]\nfaces = [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]\nstar_center = [3, 0.5, 0.5]\n");
+    let e = parse_err(&outside);
+    assert!(
+        e.contains("object[1] 'm'.faces") && e.contains("face"),
+        "{e}"
+    );
+    let open = format!("{ROBOT}[[object]]\nname = \"m\"\ntype = \"smooth_mesh\"\nvertices = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]\nfaces = [[0, 1, 2, 3]]\n");
+    let e = parse_err(&open);
+    assert!(e.contains("'m'.faces"), "{e}");
+    let collide = format!("{ROBOT}[[object]]\nname = \"m\"\ntype = \"smooth_mesh\"\nfile = \"x.obj\"\ncollision = 0.01\n");
+    let e = parse_err(&collide);
+    assert!(
+        e.contains("'m'.collision") && e.contains("contact surface only"),
+        "{e}"
+    );
 
     let both = format!("{ROBOT}[[object]]\nname = \"b\"\ntype = \"sphere\"\ncenter = [0.3, 0, 1]\nradius = 0.1\nmass = 1.0\n[[cost]]\ntype = \"object_position\"\nobject = \"b\"\nposition = [0, 0, 0]\ndirection = [1, 0, 0]\n");
     let e = parse_err(&both);

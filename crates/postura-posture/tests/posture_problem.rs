@@ -185,6 +185,51 @@ weight = 2.0
 }
 
 #[test]
+fn smooth_mesh_contact_derivatives_match_finite_differences() {
+    // A foot and a hand anywhere on the Catmull–Clark limit surface of the cube stack
+    // (locations on S², rays from its star centre), the mesh turned and placed.
+    let text = r#"
+[[robot]]
+name = "h"
+urdf = "builtin:humanoid"
+initial_posture = "half_sitting"
+initial_base = { translation = [0.4, 0.0, 1.05], rotation_wxyz = [1, 0, 0, 0] }
+
+[[object]]
+name = "stack"
+type = "smooth_mesh"
+file = "meshes/cube_stack.obj"
+center = [0.25, -0.6, 0.0]
+rotation_wxyz = [0.99, 0.0, 0.0, 0.1]
+star_center = [0.6, 0.6, 0.15]
+
+[[contact]]
+name = "lf"
+link = "left_sole"
+type = "surface"
+surface = "stack"
+friction = 0.7
+
+[[contact]]
+name = "rh"
+link = "right_hand"
+type = "surface"
+surface = "stack"
+friction = 0.7
+cone = "exact"
+"#;
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/x.toml");
+    let text = text.replace(
+        "meshes/cube_stack.obj",
+        &std::path::Path::new(examples)
+            .with_file_name("meshes/cube_stack.obj")
+            .display()
+            .to_string(),
+    );
+    check_problem_derivatives(&text);
+}
+
+#[test]
 fn force_cost_derivatives_match_finite_differences() {
     // The push example with its force task replaced by the three force costs (a component
     // in the contact frame, the magnitude, the couple of a sole).

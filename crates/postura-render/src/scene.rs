@@ -487,6 +487,37 @@ fn environment(env: &Value) -> Result<Environment, RenderError> {
             });
             continue;
         }
+        let r = rotation(
+            quat(
+                get(o, "rotation_wxyz", &at)?,
+                &format!("{at}.rotation_wxyz"),
+            )?,
+            &format!("{at}.rotation_wxyz"),
+        )?;
+        if kind == "smooth_mesh" {
+            // The limit surface's patches as quads (object frame), two triangles each.
+            let t = v("translation")?;
+            let quads = get(o, "quads", &at)?
+                .as_array()
+                .ok_or_else(|| field(format!("{at}.quads"), "expected a list"))?;
+            let mut tris = Vec::with_capacity(2 * quads.len());
+            for (k, q) in quads.iter().enumerate() {
+                let qa = format!("{at}.quads[{k}]");
+                let c = q
+                    .as_array()
+                    .filter(|c| c.len() == 4)
+                    .ok_or_else(|| field(qa.clone(), "expected 4 points"))?;
+                let p: Vec<Vector3<f64>> = c
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| vec3(x, &format!("{qa}[{i}]")).map(|x| t + r * x))
+                    .collect::<Result<_, _>>()?;
+                tris.push([p[0], p[1], p[2]]);
+                tris.push([p[0], p[2], p[3]]);
+            }
+            solids.push((name, tris));
+            continue;
+        }
         let shape = match kind {
             "sphere" => ConvexShape::Sphere {
                 center: opt_vec3(o, "center", &at)?.unwrap_or_else(Vector3::zeros),
@@ -519,18 +550,11 @@ fn environment(env: &Value) -> Result<Environment, RenderError> {
             other => {
                 return Err(field(
                     format!("{at}.type"),
-                    format!("unknown object type '{other}' (plane, sphere, capsule, box, mesh, superellipsoid, cylinder, segment)"),
+                    format!("unknown object type '{other}' (plane, sphere, capsule, box, mesh, superellipsoid, cylinder, segment, smooth_mesh)"),
                 ))
             }
         };
         let t = v("translation")?;
-        let r = rotation(
-            quat(
-                get(o, "rotation_wxyz", &at)?,
-                &format!("{at}.rotation_wxyz"),
-            )?,
-            &format!("{at}.rotation_wxyz"),
-        )?;
         solids.push((name, mesh::shape_triangles(&shape, &r, &t)));
     }
     Ok((planes, solids))

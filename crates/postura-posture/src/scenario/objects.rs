@@ -93,6 +93,15 @@ pub(super) fn parse_object(
             let (shape, center) = mesh(&obj)?;
             solid(shape, center)
         }
+        "smooth_mesh" => {
+            if o.collision.is_some() {
+                return obj.err(
+                    "collision",
+                    "a smooth mesh is a contact surface only (its shape need not be convex); add box or mesh objects for collision",
+                );
+            }
+            smooth_mesh(&obj, rotation)?
+        }
         "superellipsoid" | "cylinder" | "segment" => {
             if o.collision.is_some() && o.kind.get_ref() == "segment" {
                 return obj.err(
@@ -105,7 +114,7 @@ pub(super) fn parse_object(
         other => {
             return obj.err(
                 "type",
-                format!("unknown object type '{other}' (plane, box, sphere, capsule, mesh, superellipsoid, cylinder, segment)"),
+                format!("unknown object type '{other}' (plane, box, sphere, capsule, mesh, superellipsoid, cylinder, segment, smooth_mesh)"),
             )
         }
     };
@@ -181,6 +190,14 @@ fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
         "superellipsoid" => &["half_extents", "exponents", "center", "rotation_wxyz"],
         "cylinder" => &["a", "b", "radius"],
         "segment" => &["a", "b"],
+        "smooth_mesh" => &[
+            "vertices",
+            "faces",
+            "file",
+            "center",
+            "rotation_wxyz",
+            "star_center",
+        ],
         _ => return None,
     };
     let given = [
@@ -196,6 +213,8 @@ fn inapplicable_object_field(o: &ObjectToml) -> Option<&'static str> {
         ("vertices", o.vertices.is_some()),
         ("file", o.file.is_some()),
         ("exponents", o.exponents.is_some()),
+        ("faces", o.faces.is_some()),
+        ("star_center", o.star_center.is_some()),
     ];
     given
         .into_iter()
@@ -306,6 +325,54 @@ fn mesh(obj: &Obj<'_>) -> Result<(ConvexShape, Vector3<f64>), ScenarioError> {
         Some(h) => Ok((h, o.center.map(v).unwrap_or_else(Vector3::zeros))),
         None => obj.err("vertices", "degenerate point set (no 3-D convex hull)"),
     }
+}
+
+/// A closed mesh as a smooth contact surface (Sec. V-A): the Catmull–Clark limit surface
+/// of `vertices` and `faces` (or of an OBJ or STL `file`, polygons kept), parametrized on
+/// S² by rays from `star_center` (mesh frame; default: the mean of the vertices), placed
+/// at `center` (default 0) turned by `rotation_wxyz`. A mesh that is not closed or not
+/// star-convex from that centre is refused, naming the first offending face.
+fn smooth_mesh(obj: &Obj<'_>, rotation: Matrix3<f64>) -> Result<EnvShape, ScenarioError> {
+    let (ctx, o, f) = (obj.ctx, obj.o, &obj.f);
+    let (vertices, faces) = match (&o.vertices, &o.faces, &o.file) {
+        (Some(vs), Some(fs), None) => (vs.iter().map(|p| v(*p)).collect::<Vec<_>>(), fs.clone()),
+        (None, None, Some(file)) => {
+            let path = ctx.resolve(file.get_ref());
+            let m = postura_robot::read_polygon_mesh(&path).or_else(|e| {
+                ctx.err(
+                    file.span().start,
+                    format!("{f}.file"),
+                    format!("{}: {e}", path.display()),
+                )
+            })?;
+            (m.vertices, m.faces)
+        }
+        _ => {
+            return obj.err(
+                "vertices",
+                "a smooth mesh takes `vertices` and `faces`, or an OBJ or STL `file`",
+            )
+        }
+    };
+    if vertices.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
+        return obj.err("vertices", "must be finite");
+    }
+    let centre = match o.star_center {
+        Some(c) if c.iter().all(|x| x.is_finite()) => v(c),
+        Some(_) => return obj.err("star_center", "must be finite"),
+        None if vertices.is_empty() => return obj.err("vertices", "no vertex"),
+        None => vertices.iter().sum::<Vector3<f64>>() / vertices.len() as f64,
+    };
+    let mesh = postura_expr::StarMesh::new(vertices, faces, centre).or_else(|e| {
+        let key = if o.file.is_some() { "file" } else { "faces" };
+        obj.err(key, e.to_string())
+    })?;
+    let placement =
+        crate::entity::isometry(&rotation, &o.center.map(v).unwrap_or_else(Vector3::zeros));
+    Ok(EnvShape::Surface {
+        surface: postura_expr::Surface::Mesh(postura_expr::MeshSurface(std::sync::Arc::new(mesh))),
+        placement,
+    })
 }
 
 /// A contact-only parametric surface (Sec. V-A): a superellipsoid (eq. 33) of

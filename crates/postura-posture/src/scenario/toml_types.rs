@@ -106,6 +106,8 @@ pub(super) struct ObjectToml {
     pub(super) collision: Option<f64>,
     pub(super) mass: Option<f64>,
     pub(super) center_of_mass: Option<[f64; 3]>,
+    pub(super) faces: Option<Vec<Vec<usize>>>,
+    pub(super) star_center: Option<[f64; 3]>,
     #[serde(default)]
     pub(super) ignore_links: Vec<Spanned<String>>,
 }

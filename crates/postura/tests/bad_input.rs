@@ -174,6 +174,12 @@ const CASES: &[Case] = &[
     // .nl.
     case("nl {c}/nl_header_too_large.nl", 2, "too large"),
     case("nl {t}/dense.nl", 2, "too large for dense storage"),
+    // A 10 000-joint robot: refused before the solver allocates its dense storage.
+    case(
+        "solve {t}/chain.toml --robots {t} --out {out}",
+        2,
+        "too large for dense storage",
+    ),
     // Command-line values.
     case(
         "solve --max-iterations -1 --out {out}",
@@ -208,6 +214,23 @@ fn generate(t: &Path) {
     nl.push_str("b\n");
     nl.push_str(&"3\n".repeat(nv));
     std::fs::write(t.join("dense.nl"), nl).unwrap();
+    // A chain of 10 000 revolute joints and a scenario that solves a posture of it.
+    let mut urdf = String::from("<robot name=\"chain\"><link name=\"l0\"/>\n");
+    for i in 1..=10_000 {
+        urdf.push_str(&format!(
+            "<link name=\"l{i}\"><inertial><mass value=\"0.1\"/><inertia ixx=\"0.001\" ixy=\"0\" ixz=\"0\" iyy=\"0.001\" iyz=\"0\" izz=\"0.001\"/></inertial></link>\
+             <joint name=\"j{i}\" type=\"revolute\"><parent link=\"l{}\"/><child link=\"l{i}\"/><origin xyz=\"0 0 0.001\"/><axis xyz=\"0 1 0\"/><limit lower=\"-1\" upper=\"1\" effort=\"10\" velocity=\"1\"/></joint>\n",
+            i - 1
+        ));
+    }
+    urdf.push_str("</robot>\n");
+    std::fs::write(t.join("chain.urdf"), urdf).unwrap();
+    std::fs::write(
+        t.join("chain.toml"),
+        "[[robot]]\nname = \"c\"\nurdf = \"chain.urdf\"\nfixed_base = true\ntorque_limits = false\n\
+         [[task]]\ntype = \"position\"\nlink = \"l10000\"\ntarget = [0.5, 0, 5]\n",
+    )
+    .unwrap();
     std::fs::copy(
         corpus().join("scenario_negative_margin.toml"),
         t.join("copy.toml"),

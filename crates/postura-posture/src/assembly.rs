@@ -131,15 +131,19 @@ impl PostureSpec {
         Ok(())
     }
 
-    /// Builds the collision shapes of the robots that need them (self-collision, or an
-    /// environment object with a collision margin).
+    /// Builds the collision shapes of the robots that need them: for self-collision, for
+    /// an environment object with a collision margin, and every robot's when robots keep
+    /// apart from each other (several robots, one with a self-collision threshold).
     pub(crate) fn ensure_collision_models(&mut self) -> Result<(), PostureError> {
         let need_env = self
             .environment
             .iter()
             .any(|o| o.collision_margin.is_some());
+        let need_robots =
+            self.robots.len() > 1 && self.robots.iter().any(|r| r.self_collision.is_some());
         for rs in &mut self.robots {
-            if (rs.self_collision.is_none() && !need_env) || rs.collision.is_some() {
+            let needed = rs.self_collision.is_some() || need_env || need_robots;
+            if !needed || rs.collision.is_some() {
                 continue;
             }
             let item = format!("robot '{}' collision", rs.name);

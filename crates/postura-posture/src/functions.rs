@@ -25,7 +25,8 @@ fn v3(s: &[f64]) -> Vector3<f64> {
     Vector3::new(s[0], s[1], s[2])
 }
 
-fn fail(value: &mut [f64], jac: Option<DMatrixViewMut<'_, f64>>) {
+/// NaN values and a zero Jacobian: a function that cannot be evaluated at this point.
+pub(crate) fn fail(value: &mut [f64], jac: Option<DMatrixViewMut<'_, f64>>) {
     value.fill(f64::NAN);
     if let Some(mut j) = jac {
         zero_jacobian(&mut j);

@@ -21,7 +21,7 @@ use crate::problem::*;
 use crate::state::{lock, robot_arg_count, RobotState, SharedRobot};
 use nalgebra::{DMatrixViewMut, Vector3};
 use postura_robot::{CollisionModel, DistanceResult, WorldShape};
-use postura_sqp::{zero_jacobian, Args, Function, JacobianSpace, VariableId};
+use postura_sqp::{Args, Function, JacobianSpace, VariableId};
 use std::sync::Arc;
 
 impl PostureSpec {
@@ -329,11 +329,7 @@ impl Function for RobotRobotCollision {
         let ok_a = sa.update(&args).is_ok();
         let ok_b = sb.update_from(&args, ka).is_ok();
         if !(ok_a && ok_b) {
-            value.fill(f64::NAN);
-            if let Some(j) = jac.as_mut() {
-                zero_jacobian(j);
-            }
-            return;
+            return crate::functions::fail(value, jac);
         }
         let RobotState {
             model: ma,

@@ -415,6 +415,20 @@ orientation = false
 slide = 0.1
 bilateral = true
 "#;
+    // The robots keep apart (rows of their own) although only the first has a
+    // self-collision threshold.
+    let spec = parse_scenario(text, "test.toml", &ScenarioOptions::default()).unwrap();
+    let pp = spec.build().unwrap();
+    let blocks: Vec<String> = pp
+        .problem()
+        .constraint_blocks()
+        .into_iter()
+        .map(|b| b.0)
+        .collect();
+    assert!(
+        blocks.contains(&"robot collision".to_string()),
+        "{blocks:?}"
+    );
     check_problem_derivatives(text);
 }
 

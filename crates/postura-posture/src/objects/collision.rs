@@ -5,7 +5,7 @@
 use crate::state::{lock, RobotState, SharedRobot};
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 use postura_robot::{shape_distance, CollisionModel, ConvexShape, WorldShape};
-use postura_sqp::{zero_jacobian, Args, Function, JacobianSpace};
+use postura_sqp::{Args, Function, JacobianSpace};
 use std::sync::Arc;
 
 /// Writes the distance gradient of a witness point `p` of the object (unit normal `n`
@@ -75,11 +75,7 @@ impl Function for ObjectRobotCollision {
         let mut st = lock(&self.robot);
         let k = crate::state::robot_arg_count(&st.model);
         if st.update(&args).is_err() || args.len() != k + 2 {
-            value.fill(f64::NAN);
-            if let Some(j) = jac.as_mut() {
-                zero_jacobian(j);
-            }
-            return;
+            return crate::functions::fail(value, jac);
         }
         let t = Vector3::from_column_slice(args.get(k));
         let r = Matrix3::from_column_slice(args.get(k + 1));

@@ -286,6 +286,7 @@ class Scene:
             self._object(trimesh, o, f"environment[{i}]")
         self.support_polygon = self._support_polygon()
         self.ground_height = self._ground_height()
+        self.trace = self._trace(result.get("trace"))
 
     def _robot(self, postura, trimesh, r, i, robots, result_dir, shapes):
         at = f"robots[{i}]"
@@ -293,14 +294,7 @@ class Scene:
         fixed = bool(r.get("fixed_base", False))
         path = resolve_robot(str(r["urdf"]), robots, result_dir)
         model = postura.Robot.from_urdf(path, fixed_base=fixed)
-        base = r.get("base") or {}
-        if fixed or not base:
-            t, q = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
-        else:
-            t = _vec(base["translation"], f"{at}.base.translation")
-            q = _vec(base["rotation_wxyz"], f"{at}.base.rotation_wxyz", 4)
-        joints = {k: float(v) for k, v in (r.get("joints") or {}).items()}
-        x = model.configuration(translation=t, rotation_wxyz=q, joints=joints)
+        x, q = _configuration(model, r, at, fixed)
         poses = model.forward_kinematics(x)
         meshes = {}
         if shapes == "visual":
@@ -328,6 +322,8 @@ class Scene:
                 links[link] = (np.asarray(poses[link]), m)
         return {
             "name": name,
+            "model": model,
+            "fixed_base": fixed,
             "links": links,
             "com": np.asarray(model.com(x)),
             "mass": model.mass,
@@ -415,6 +411,43 @@ class Scene:
         t[:3, 3] = _vec(o["translation"], f"{at}.translation")
         self.solids.append({"name": name, "pose": t, "mesh": m})
 
+    def _trace(self, trace):
+        """The iterates of ``trace`` (``postura solve --trace``): per iterate, its
+        iteration and phase, each robot's link placements and centre of mass, and the free
+        objects' placements by name. Empty when the result has none."""
+        if trace is None:
+            return []
+        if not isinstance(trace, list):
+            raise ValueError("trace: expected a list of iterates")
+        frames = []
+        for k, t in enumerate(trace):
+            at = f"trace[{k}]"
+            robots = t.get("robots") if isinstance(t, dict) else None
+            if not isinstance(robots, list) or len(robots) != len(self.robots):
+                raise ValueError(f"{at}.robots: expected {len(self.robots)} robots")
+            links, coms = [], []
+            for i, (r, entry) in enumerate(zip(self.robots, robots)):
+                x, _ = _configuration(r["model"], entry, f"{at}.robots[{i}]", r["fixed_base"])
+                poses = r["model"].forward_kinematics(x)
+                links.append({link: np.asarray(poses[link]) for link in r["links"]})
+                coms.append(np.asarray(r["model"].com(x)))
+            objects = {}
+            for j, o in enumerate(t.get("objects") or []):
+                pose = np.eye(4)
+                pose[:3, :3] = _rotation_wxyz(_vec(o["rotation_wxyz"], f"{at}.objects[{j}].rotation_wxyz", 4))
+                pose[:3, 3] = _vec(o["translation"], f"{at}.objects[{j}].translation")
+                objects[str(o.get("name"))] = pose
+            frames.append(
+                {
+                    "iteration": int(t.get("iteration", k)),
+                    "phase": str(t.get("phase", "main")),
+                    "links": links,
+                    "coms": coms,
+                    "objects": objects,
+                }
+            )
+        return frames
+
     def _support_polygon(self):
         """As ``postura render``: the horizontal convex hull of the points of the contacts
         whose normal points up (within 30°), corners for planar contacts, at the lowest
@@ -475,6 +508,19 @@ class Scene:
         pts = [r["origins"] for r in self.robots] + [c["point"][None] for c in self.contacts]
         pts = np.concatenate(pts) if pts else np.zeros((1, 3))
         return pts.min(axis=0), pts.max(axis=0)
+
+
+def _configuration(model, r, at, fixed):
+    """The configuration of a robot entry of a result (``base`` and ``joints``) and its
+    base quaternion (w, x, y, z)."""
+    base = r.get("base") or {}
+    if fixed or not base:
+        t, q = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    else:
+        t = _vec(base["translation"], f"{at}.base.translation")
+        q = _vec(base["rotation_wxyz"], f"{at}.base.rotation_wxyz", 4)
+    joints = {k: float(v) for k, v in (r.get("joints") or {}).items()}
+    return model.configuration(translation=t, rotation_wxyz=q, joints=joints), q
 
 
 def _hull_2d(p):
@@ -570,11 +616,15 @@ def build_scene(server, result, robots=None, shapes="visual"):
         0,
     )
 
+    # What moves along the trace: link meshes, CoM marks, free objects; what belongs to
+    # the solution alone (contacts, forces, cones, support polygon) shows at its end only.
+    moving = {"links": {}, "com": [], "objects": {}}
+    solution_only = []
     for i, r in enumerate(scene.robots):
         root = f"/robot{i}"
         s.add_frame(root, show_axes=False)
         for link, (pose, m) in r["links"].items():
-            s.add_mesh_simple(
+            moving["links"][(i, link)] = s.add_mesh_simple(
                 f"{root}/{link}",
                 np.asarray(m.vertices),
                 np.asarray(m.faces),
@@ -586,9 +636,15 @@ def build_scene(server, result, robots=None, shapes="visual"):
         # Centre of mass and its projection on the ground along gravity.
         com = r["com"]
         foot = com - scene.up * (np.dot(com, scene.up) - scene.ground_height)
-        s.add_icosphere(f"/com/{i}", radius=0.025, color=COM_COLOR, position=com)
-        s.add_icosphere(f"/com/{i}_ground", radius=0.012, color=COM_COLOR, position=foot)
-        s.add_line_segments(f"/com/{i}_drop", np.array([[com, foot]]), colors=COM_COLOR, thickness=0.004)
+        moving["com"].append(
+            (
+                s.add_icosphere(f"/com/{i}", radius=0.025, color=COM_COLOR, position=com),
+                s.add_icosphere(f"/com/{i}_ground", radius=0.012, color=COM_COLOR, position=foot),
+                s.add_line_segments(
+                    f"/com/{i}_drop", np.array([[com, foot]]), colors=COM_COLOR, thickness=0.004
+                ),
+            )
+        )
         counts["com"] += 1
 
     # Contacts: frames (z along the normal into the robot), forces, friction cones.
@@ -599,7 +655,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
     for k, c in enumerate(scene.contacts):
         z = c["normal"] if c["normal"] is not None else scene.up
         rot = _rotation_z_to(z)
-        s.add_frame(
+        frame = s.add_frame(
             f"/contacts/{k}_{c['name']}",
             axes_length=0.06,
             axes_radius=0.004,
@@ -607,6 +663,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
             wxyz=_wxyz_of(rot),
             position=c["point"],
         )
+        solution_only.append(frame)
         counts["contact_frames"] += 1
         if len(c["corners"]) > 1:
             arrows += [(p, p + f * fscale) for p, f in c["corners"]]
@@ -617,13 +674,14 @@ def build_scene(server, result, robots=None, shapes="visual"):
             apexes = [p for p, _ in c["corners"]] if len(c["corners"]) > 1 else [c["point"]]
             for j, apex in enumerate(apexes):
                 v, f = _cone_mesh(apex, c["normal"], float(mu), cone_h / max(1, len(apexes)) ** 0.5)
-                s.add_mesh_simple(
+                cone = s.add_mesh_simple(
                     f"/cones/{k}_{c['name']}_{j}", v, f, color=CONE_COLOR, opacity=0.35, side="double"
                 )
+                solution_only.append(cone)
                 counts["friction_cones"] += 1
     arrows = [(a, b) for a, b in arrows if np.linalg.norm(b - a) > 1e-6]
     if arrows:
-        s.add_arrows(
+        forces = s.add_arrows(
             "/forces",
             np.array(arrows),
             colors=FORCE_COLOR,
@@ -631,18 +689,20 @@ def build_scene(server, result, robots=None, shapes="visual"):
             head_radius=0.015,
             head_length=0.03,
         )
+        solution_only.append(forces)
         counts["force_arrows"] = len(arrows)
 
     # Support polygon, at ground level.
     sp = scene.support_polygon
     if len(sp) >= 2:
         loop = np.array([[sp[j], sp[(j + 1) % len(sp)]] for j in range(len(sp))])
-        s.add_line_segments(
+        outline = s.add_line_segments(
             "/support_polygon/outline", loop + scene.up * 0.002, colors=SUPPORT_COLOR, thickness=0.008
         )
+        solution_only.append(outline)
         if len(sp) >= 3:
             faces = np.array([[0, j, j + 1] for j in range(1, len(sp) - 1)])
-            s.add_mesh_simple(
+            area = s.add_mesh_simple(
                 "/support_polygon/area",
                 sp + scene.up * 0.001,
                 faces,
@@ -650,6 +710,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
                 opacity=0.3,
                 side="double",
             )
+            solution_only.append(area)
         counts["support_polygon"] = 1
 
     # Environment.
@@ -676,7 +737,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
         name = f"/environment/{len(scene.planes) + k}_{o['name']}"
         pose, m = o["pose"], o["mesh"]
         if isinstance(m, np.ndarray):
-            s.add_point_cloud(
+            handle = s.add_point_cloud(
                 name,
                 m,
                 colors=OBJECT_COLOR,
@@ -685,7 +746,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
                 position=pose[:3, 3],
             )
         else:
-            s.add_mesh_simple(
+            handle = s.add_mesh_simple(
                 name,
                 np.asarray(m.vertices),
                 np.asarray(m.faces),
@@ -694,6 +755,7 @@ def build_scene(server, result, robots=None, shapes="visual"):
                 wxyz=_wxyz_of(pose[:3, :3]),
                 position=pose[:3, 3],
             )
+        moving["objects"][o["name"]] = handle
         counts["objects"] += 1
 
     server.initial_camera.look_at = centre
@@ -713,7 +775,44 @@ def build_scene(server, result, robots=None, shapes="visual"):
     for w in scene.warnings:
         server.gui.add_markdown(f"_{w}_")
     counts["warnings"] = list(scene.warnings)
+    counts["iterates"] = len(scene.trace)
+    counts["iterate_slider"] = _iterate_slider(server, scene, moving, solution_only)
     return counts
+
+
+def _iterate_slider(server, scene, moving, solution_only):
+    """A slider over the iterates of the result's trace (none without one): it poses the
+    robots, their CoM marks and the free objects at the chosen iterate, and shows the
+    contacts, forces, cones and support polygon at the last one only (they are the
+    solution's). Returns the slider's handle, or None."""
+    trace = scene.trace
+    if len(trace) < 2:
+        return None
+    last = len(trace) - 1
+    slider = server.gui.add_slider("iterate", min=0, max=last, step=1, initial_value=last)
+    label = server.gui.add_markdown("")
+
+    def show(k):
+        frame = trace[k]
+        for (i, link), h in moving["links"].items():
+            pose = frame["links"][i][link]
+            h.wxyz, h.position = _wxyz_of(pose[:3, :3]), pose[:3, 3]
+        for i, (ball, ground, drop) in enumerate(moving["com"]):
+            com = frame["coms"][i]
+            foot = com - scene.up * (np.dot(com, scene.up) - scene.ground_height)
+            ball.position, ground.position = com, foot
+            drop.points = np.array([[com, foot]])
+        for name, pose in frame["objects"].items():
+            h = moving["objects"].get(name)
+            if h is not None:
+                h.wxyz, h.position = _wxyz_of(pose[:3, :3]), pose[:3, 3]
+        for h in solution_only:
+            h.visible = k == last
+        label.content = f"iterate {k} of {last}: iteration {frame['iteration']} ({frame['phase']})"
+
+    slider.on_update(lambda _: show(int(slider.value)))
+    show(last)
+    return slider
 
 
 def view(result, port=8080, host="127.0.0.1", robots=None, shapes="visual", block=True):

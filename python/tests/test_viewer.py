@@ -110,6 +110,54 @@ def test_scene_graph_of_the_default_result(viser, default_solution):
         assert "/forces" in names and "/support_polygon/outline" in names
 
 
+def test_slider_steps_through_the_iterates(viser):
+    """A result solved with `record_iterates` (`postura solve --trace`) carries its path: the
+    slider poses the robot, its CoM and the pushed box at each iterate (checked against
+    forward kinematics of the trace's postures), and shows the solution's forces at the
+    last iterate only. A result without a trace gets no slider."""
+    import postura.view as pv
+
+    scenario = postura.Scenario(str(REPO / "examples" / "humanoid_push_box.toml"))
+    sol = postura.solve(scenario, settings={"record_iterates": True})
+    assert sol.converged
+    result = json.loads(sol.to_json())
+    trace = result["trace"]
+    assert len(trace) > 2 and trace[0]["iteration"] == 0
+    robot = postura.Robot.builtin_humanoid()
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        counts = pv.build_scene(server, result)
+        handles = server.scene._handle_from_node_name
+        slider = counts["iterate_slider"]
+        assert counts["iterates"] == len(trace)
+        assert slider is not None and slider.value == len(trace) - 1
+        for k in (0, len(trace) // 2, len(trace) - 1):
+            slider.value = k
+            t = trace[k]["robots"][0]
+            q = robot.configuration(
+                translation=t["base"]["translation"],
+                rotation_wxyz=t["base"]["rotation_wxyz"],
+                joints=t["joints"],
+            )
+            poses = robot.forward_kinematics(q)
+            for link in ("left_sole", "right_hand", "head"):
+                h = handles.get(f"/robot0/{link}")
+                if h is not None:
+                    np.testing.assert_allclose(h.position, np.asarray(poses[link])[:3, 3], atol=1e-9)
+            np.testing.assert_allclose(handles["/com/0"].position, robot.com(q), atol=1e-9)
+            box = trace[k]["objects"][0]
+            box_handle = [h for n, h in handles.items() if n.endswith("_" + box["name"])][0]
+            np.testing.assert_allclose(box_handle.position, box["translation"], atol=1e-12)
+            assert handles["/forces"].visible == (k == len(trace) - 1)
+        # The box is pushed: it is elsewhere at the start.
+        first, final = trace[0]["objects"][0], trace[-1]["objects"][0]
+        assert np.linalg.norm(np.subtract(first["translation"], final["translation"])) > 1e-3
+        plain = pv.build_scene(server, json.loads(postura.solve(scenario).to_json()))
+        assert plain["iterates"] == 0 and plain["iterate_slider"] is None
+    finally:
+        server.stop()
+
+
 def test_results_from_a_path_a_dict_and_capsules(viser, default_solution, default_result_file):
     import postura.view as pv
 

@@ -44,6 +44,6 @@ pub use scenario::{
 };
 pub use settings::{EquilibriumForm, PostureSettings};
 pub use solution::{
-    ContactWrench, ObjectPlacement, PostureSolution, RobotPosture, SurfaceLocation,
+    ContactWrench, ObjectPlacement, PostureSolution, RobotPosture, SurfaceLocation, TraceFrame,
 };
 pub use verify::{verify, Check, CheckKind, VerificationReport, VerifyTolerances};

@@ -5,7 +5,7 @@
 use super::build::*;
 use super::problem::*;
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
-use postura_sqp::{KktResiduals, SolveResult, Status};
+use postura_sqp::{KktResiduals, Phase, SolveResult, Status};
 use std::sync::Arc;
 
 /// The wrench of a contact at the solution (world, exerted on the robot).
@@ -80,6 +80,19 @@ pub struct RobotPosture {
     pub configuration: Vec<f64>,
 }
 
+/// The robots and free objects at one iterate of a solve ([`PostureSolution::trace`]).
+#[derive(Debug, Clone)]
+pub struct TraceFrame {
+    /// The iteration that reached this point (0: the start).
+    pub iteration: usize,
+    /// The phase of the step that reached it.
+    pub phase: Phase,
+    /// Each robot's posture.
+    pub robots: Vec<RobotPosture>,
+    /// Each free object's placement.
+    pub objects: Vec<ObjectPlacement>,
+}
+
 /// A solved (or failed) posture problem.
 #[derive(Debug, Clone)]
 pub struct PostureSolution {
@@ -112,6 +125,9 @@ pub struct PostureSolution {
     /// Statuses of the failed attempts when fallback settings were tried, in order (empty
     /// when the first solve converged).
     pub failed_attempts: Vec<Status>,
+    /// The path of the returned attempt, start first (empty unless the solver recorded
+    /// its iterates, [`postura_sqp::SqpSettings::record_iterates`]).
+    pub trace: Vec<TraceFrame>,
     /// The problem it solves (robot models, surfaces, friction, collision models and
     /// margins, targets), its free objects moved to their solved placements: what
     /// [`crate::verify()`] checks the solution against.
@@ -193,13 +209,9 @@ impl PostureProblem {
         (placements, spec)
     }
 
-    /// Reads robots' postures, contact wrenches and the free objects' placements from a
-    /// solver result.
-    pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
-        let x = &r.x;
-        let (objects, posed) = self.posed_objects(x);
+    /// Each robot's posture at the point `x` of the problem.
+    pub fn robot_postures(&self, x: &[f64]) -> Vec<RobotPosture> {
         let mut robots = Vec::new();
-        let mut configs = Vec::new();
         for (ri, rs) in self.spec.robots.iter().enumerate() {
             let rv = &self.robot_vars[ri];
             let mut cfg = Vec::with_capacity(rs.model.repr_size());
@@ -229,17 +241,40 @@ impl PostureProblem {
                 translation: t,
                 rotation_wxyz: q,
                 joints,
-                configuration: cfg.clone(),
+                configuration: cfg,
             });
-            configs.push(cfg);
         }
+        robots
+    }
+
+    /// The path of a solve recorded with [`postura_sqp::SqpSettings::record_iterates`]:
+    /// the robots' postures and the free objects' placements at each iterate.
+    pub fn trace(&self, r: &SolveResult) -> Vec<TraceFrame> {
+        r.iterates
+            .iter()
+            .map(|it| TraceFrame {
+                iteration: it.iteration,
+                phase: it.phase,
+                robots: self.robot_postures(&it.x),
+                objects: self.posed_objects(&it.x).0,
+            })
+            .collect()
+    }
+
+    /// Reads robots' postures, contact wrenches and the free objects' placements from a
+    /// solver result.
+    pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {
+        let x = &r.x;
+        let (objects, posed) = self.posed_objects(x);
+        let robots = self.robot_postures(x);
+        let configs: Vec<&[f64]> = robots.iter().map(|r| r.configuration.as_slice()).collect();
         let mut contacts = Vec::new();
         for (ci, c) in self.spec.contacts.iter().enumerate() {
             let rs = &self.spec.robots[c.robot];
             let mut data = postura_robot::Data::new(&rs.model);
             let ok = rs
                 .model
-                .forward_kinematics(&mut data, &configs[c.robot])
+                .forward_kinematics(&mut data, configs[c.robot])
                 .is_ok();
             let (lr, lp) = if ok {
                 rs.model.link_placement(&data, c.link)
@@ -331,6 +366,7 @@ impl PostureProblem {
             cost: r.cost,
             worst_constraint: worst,
             failed_attempts: r.failed_attempts.clone(),
+            trace: self.trace(r),
             spec: posed,
         }
     }
@@ -442,31 +478,39 @@ fn surface_json(surface: &postura_expr::Surface, placement: &Isometry3<f64>) -> 
     j
 }
 
+/// A robot's entry of the result JSON: name, source, base and joints by name.
+fn robot_json(r: &RobotPosture) -> serde_json::Value {
+    use serde_json::{json, Map, Value};
+    let mut joints = Map::new();
+    for (n, v) in &r.joints {
+        joints.insert(n.clone(), json!(v));
+    }
+    let mut o = Map::new();
+    o.insert("name".into(), json!(r.name));
+    o.insert("urdf".into(), json!(r.source));
+    if r.fixed_base {
+        o.insert("fixed_base".into(), json!(true));
+    }
+    o.insert(
+        "base".into(),
+        json!({"translation": r.translation.as_slice(), "rotation_wxyz": r.rotation_wxyz}),
+    );
+    o.insert("joints".into(), Value::Object(joints));
+    Value::Object(o)
+}
+
+/// A free object's entry of the result JSON: name and placement.
+fn object_json(o: &ObjectPlacement) -> serde_json::Value {
+    serde_json::json!({"name": o.name, "translation": o.translation.as_slice(), "rotation_wxyz": o.rotation_wxyz})
+}
+
 impl PostureSolution {
     /// The result JSON (docs/formats.md, "Posture result"), with extensions:
     /// `fixed_base`, `message`, `cost`, per-contact `name` and `point_forces`, and the
     /// `environment` objects.
     pub fn to_json(&self) -> serde_json::Value {
         use serde_json::{json, Map, Value};
-        let robots: Vec<Value> = self
-            .robots
-            .iter()
-            .map(|r| {
-                let mut joints = Map::new();
-                for (n, v) in &r.joints {
-                    joints.insert(n.clone(), json!(v));
-                }
-                let mut o = Map::new();
-                o.insert("name".into(), json!(r.name));
-                o.insert("urdf".into(), json!(r.source));
-                if r.fixed_base {
-                    o.insert("fixed_base".into(), json!(true));
-                }
-                o.insert("base".into(), json!({"translation": r.translation.as_slice(), "rotation_wxyz": r.rotation_wxyz}));
-                o.insert("joints".into(), Value::Object(joints));
-                Value::Object(o)
-            })
-            .collect();
+        let robots: Vec<Value> = self.robots.iter().map(robot_json).collect();
         let contacts: Vec<Value> = self
             .contacts
             .iter()
@@ -495,12 +539,8 @@ impl PostureSolution {
             })
             .collect();
         let finite = |v: f64| if v.is_finite() { json!(v) } else { Value::Null };
-        let objects: Vec<Value> = self
-            .objects
-            .iter()
-            .map(|o| json!({"name": o.name, "translation": o.translation.as_slice(), "rotation_wxyz": o.rotation_wxyz}))
-            .collect();
-        json!({
+        let objects: Vec<Value> = self.objects.iter().map(object_json).collect();
+        let mut out = json!({
             "status": self.status.as_str(),
             "message": self.message,
             "iterations": self.iterations,
@@ -516,7 +556,23 @@ impl PostureSolution {
             "max_multiplier": finite(self.kkt.max_multiplier),
             "cost": finite(self.cost),
             "environment": environment_json(&self.spec.environment),
-        })
+        });
+        if !self.trace.is_empty() {
+            let trace: Vec<Value> = self
+                .trace
+                .iter()
+                .map(|t| {
+                    json!({
+                        "iteration": t.iteration,
+                        "phase": t.phase.as_str(),
+                        "robots": t.robots.iter().map(robot_json).collect::<Vec<_>>(),
+                        "objects": t.objects.iter().map(object_json).collect::<Vec<_>>(),
+                    })
+                })
+                .collect();
+            out["trace"] = Value::Array(trace);
+        }
+        out
     }
 
     /// A short human-readable summary.

@@ -62,6 +62,6 @@ pub use problem::{
     zero_jacobian, Args, Function, FunctionId, JacobianSpace, OwnedArgs, Problem, ProblemBuilder,
     Variable, VariableId,
 };
-pub use result::{IterationRecord, KktResiduals, Phase, SolveResult, SolveStats, Status};
+pub use result::{Iterate, IterationRecord, KktResiduals, Phase, SolveResult, SolveStats, Status};
 pub use settings::{HessianMode, HessianUpdate, SqpSettings};
 pub use solver::SqpSolver;

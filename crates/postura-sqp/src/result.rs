@@ -92,6 +92,17 @@ pub enum Phase {
     Soc,
 }
 
+impl Phase {
+    /// The phase's name in files: `main`, `restoration` or `soc`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Phase::Main => "main",
+            Phase::Restoration => "restoration",
+            Phase::Soc => "soc",
+        }
+    }
+}
+
 /// One line of the per-iteration log.
 #[derive(Clone, Debug)]
 pub struct IterationRecord {
@@ -133,6 +144,18 @@ impl std::fmt::Display for IterationRecord {
             self.accepted
         )
     }
+}
+
+/// A point on the path of a solve ([`SolveResult::iterates`]).
+#[derive(Clone, Debug)]
+pub struct Iterate {
+    /// The iteration that reached it (0 for x₀; main and restoration iterations count
+    /// alike, as in the log).
+    pub iteration: usize,
+    /// The phase of the step that reached it (`Main` for x₀).
+    pub phase: Phase,
+    /// The point (representation).
+    pub x: Vec<f64>,
 }
 
 /// Counters and timers per part of the solver.
@@ -195,6 +218,10 @@ pub struct SolveResult {
     pub kkt: KktResiduals,
     /// Per-iteration log (empty unless `record_log`).
     pub log: Vec<IterationRecord>,
+    /// The path of the solve (empty unless `record_iterates`): x₀, then the point after
+    /// every accepted step, in order. A failed solve returns its best point as `x`, which
+    /// is one of these but not necessarily the last.
+    pub iterates: Vec<Iterate>,
     /// Counters and timers.
     pub stats: SolveStats,
     /// Statuses of the attempts that failed before this result, in order: empty for a

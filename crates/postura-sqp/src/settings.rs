@@ -125,6 +125,10 @@ pub struct SqpSettings {
     pub cautious_growth: bool,
     /// Record a per-iteration log in the result, default true.
     pub record_log: bool,
+    /// Keep the iterates in the result ([`crate::SolveResult::iterates`]): x₀ and the
+    /// point after every accepted step, to look at the path a solve took. Default false
+    /// (a copy of x per accepted step).
+    pub record_iterates: bool,
     /// The multiplier magnitude above which the scaling of τ_λ = τ_D (1 + ‖λ‖∞) no longer
     /// certifies (16), default 1e6: when (16) holds with the scaled τ_λ but not with
     /// ‖λ‖∞ capped at this value, the solve ends with
@@ -200,6 +204,7 @@ impl Default for SqpSettings {
             resume_restoration: false,
             cautious_growth: false,
             record_log: true,
+            record_iterates: false,
             large_multiplier: 1e6,
             qp: QpSettings::default(),
         }

@@ -1073,3 +1073,45 @@ fn fallback_solver_retries_from_the_initial_point_and_sums_its_attempts() {
     assert!(r.failed_attempts.is_empty());
     assert_eq!(r.iterations, 0);
 }
+
+#[test]
+fn recorded_iterates_are_the_accepted_steps_and_change_nothing_else() {
+    let mut with_restoration = 0;
+    for p in hock_schittkowski() {
+        for s in all_settings() {
+            let plain = SqpSolver::new(s.clone()).solve(&mut build_hs(&p));
+            let traced = SqpSolver::new(SqpSettings {
+                record_iterates: true,
+                ..s.clone()
+            })
+            .solve(&mut build_hs(&p));
+            let what = format!("{} with {}", p.name, label(&s));
+            assert!(plain.iterates.is_empty(), "{what}");
+            assert_eq!(plain.x, traced.x, "{what}");
+            assert_eq!(plain.status, traced.status, "{what}");
+            assert_eq!(plain.iterations, traced.iterations, "{what}");
+            let it = &traced.iterates;
+            let x0 = build_hs(&p).initial_point().to_vec();
+            assert_eq!(it[0].x, x0, "{what}: x0 first");
+            assert_eq!(it[0].iteration, 0, "{what}");
+            // One iterate per accepted step: every accepted log line but the final
+            // KKT test of a converged solve.
+            let accepted = traced.log.iter().filter(|l| l.accepted).count();
+            let steps = accepted - usize::from(traced.status.is_converged());
+            assert_eq!(it.len(), 1 + steps, "{what}");
+            assert!(
+                it.windows(2).all(|w| w[0].iteration < w[1].iteration),
+                "{what}"
+            );
+            assert!(
+                it.iter().any(|i| i.x == traced.x),
+                "{what}: x is on the path"
+            );
+            if traced.status.is_converged() {
+                assert_eq!(it.last().unwrap().x, traced.x, "{what}: ends at x");
+            }
+            with_restoration += usize::from(it.iter().any(|i| i.phase == Phase::Restoration));
+        }
+    }
+    assert!(with_restoration > 0, "some paths go through restoration");
+}

@@ -64,3 +64,43 @@ fn every_example_solves_the_same_twice() {
     let _ = std::fs::remove_dir_all(&tmp);
     assert!(solved > 0);
 }
+
+#[test]
+fn trace_adds_the_path_and_changes_nothing_else() {
+    let tmp = std::env::temp_dir().join(format!("postura-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut results = Vec::new();
+    for trace in [false, true] {
+        let out = tmp.join(format!("default-{trace}.json"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_postura"));
+        cmd.arg("solve").arg("--out").arg(&out);
+        if trace {
+            cmd.arg("--trace");
+        }
+        let o = cmd.output().unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let text = std::fs::read_to_string(&out).unwrap();
+        results.push(serde_json::from_str::<serde_json::Value>(&text).unwrap());
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    let (mut plain, mut traced) = (results[0].clone(), results[1].clone());
+    let trace = traced
+        .as_object_mut()
+        .unwrap()
+        .remove("trace")
+        .expect("a trace");
+    let trace = trace.as_array().unwrap();
+    assert!(plain.get("trace").is_none());
+    assert!(trace.len() >= 2);
+    assert_eq!(trace[0]["iteration"], 0);
+    assert_eq!(trace.last().unwrap()["robots"], plain["robots"]);
+    for v in [&mut plain, &mut traced] {
+        v.as_object_mut().unwrap().remove("solve_time_s");
+    }
+    assert_eq!(plain, traced);
+}

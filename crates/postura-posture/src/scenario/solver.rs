@@ -68,6 +68,9 @@ fn solver_settings(
     if let Some(b) = s.regularize_bfgs {
         out.regularize_bfgs = b;
     }
+    if let Some(b) = s.record_iterates {
+        out.record_iterates = b;
+    }
     let key = |name: &str| format!("{section}.{name}");
     hessian_update(
         ctx,

@@ -42,6 +42,7 @@ pub(super) struct SolverToml {
     pub(super) resume_restoration: Option<bool>,
     pub(super) cautious_growth: Option<bool>,
     pub(super) regularize_bfgs: Option<bool>,
+    pub(super) record_iterates: Option<bool>,
     pub(super) elastic_regularization: Option<f64>,
     pub(super) mu_min: Option<f64>,
     pub(super) restoration_mu_min: Option<f64>,

@@ -21,7 +21,9 @@ use crate::bunch_kaufman::BunchKaufman;
 use crate::filter::Filter;
 use crate::hessian::{QuasiNewton, QuasiNewtonConfig, TermStructure};
 use crate::problem::Problem;
-use crate::result::{IterationRecord, KktResiduals, Phase, SolveResult, SolveStats, Status};
+use crate::result::{
+    Iterate, IterationRecord, KktResiduals, Phase, SolveResult, SolveStats, Status,
+};
 use crate::settings::{HessianMode, HessianUpdate, SqpSettings};
 use acceptance::{better, fl_accept, TrialKind};
 use postura_qp::{QpSolver, QpStatus};
@@ -77,8 +79,10 @@ struct IterationState {
     /// Cost-term gradients are evaluated (individual main Hessian).
     individual: bool,
     record_log: bool,
+    record_iterates: bool,
     stats: SolveStats,
     log: Vec<IterationRecord>,
+    iterates: Vec<Iterate>,
 }
 
 impl IterationState {
@@ -104,6 +108,18 @@ impl IterationState {
                 stationarity,
                 qp_status,
                 accepted,
+            });
+        }
+    }
+
+    /// Keeps `x`, just reached by an accepted step of `phase`, when the iterates are
+    /// recorded.
+    fn keep_iterate(&mut self, phase: Phase, x: &[f64]) {
+        if self.record_iterates {
+            self.iterates.push(Iterate {
+                iteration: self.iterations,
+                phase,
+                x: x.to_vec(),
             });
         }
     }
@@ -188,6 +204,7 @@ impl SqpSolver {
             restoration_iterations: 0,
             kkt: KktResiduals::default(),
             log: Vec::new(),
+            iterates: Vec::new(),
             stats: SolveStats::default(),
             failed_attempts: Vec::new(),
         }
@@ -316,8 +333,18 @@ impl SqpSolver {
             resumable: None,
             individual,
             record_log: set.record_log,
+            record_iterates: set.record_iterates,
             stats,
             log: Vec::new(),
+            iterates: if set.record_iterates {
+                vec![Iterate {
+                    iteration: 0,
+                    phase: Phase::Main,
+                    x: ws.x.clone(),
+                }]
+            } else {
+                Vec::new()
+            },
         })
     }
 
@@ -436,6 +463,7 @@ impl SqpSolver {
             restoration: false,
         };
         self.accept_trial(problem, &mut st.hmain, kind, &mut st.stats, None);
+        st.keep_iterate(Phase::Main, &self.ws.x);
         (st.f, st.v) = trial;
         let set = &self.settings;
         if hit_tr && !(prev_rejected && set.cautious_growth) {
@@ -521,6 +549,7 @@ impl SqpSolver {
             restoration: false,
         };
         self.accept_trial(problem, &mut st.hmain, kind, &mut st.stats, None);
+        st.keep_iterate(Phase::Soc, &self.ws.x);
         (st.f, st.v) = soc.pair;
         let step = inf_norm(&self.ws.z_soc);
         let pair = (st.f, st.v);

@@ -133,6 +133,7 @@ impl SqpSolver {
                 &mut st.stats,
                 Some(&mut st.hmain),
             );
+            st.keep_iterate(phase, &self.ws.x);
             if hit_tr && !used_soc {
                 st.rho = (2.0 * st.rho).min(self.settings.rho_max);
             }

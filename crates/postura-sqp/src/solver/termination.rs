@@ -124,6 +124,7 @@ impl SqpSolver {
             restoration_iterations: st.restoration_iterations,
             kkt,
             log: st.log,
+            iterates: st.iterates,
             stats: st.stats,
             failed_attempts: Vec::new(),
         }

@@ -48,6 +48,10 @@ pub struct SolveArgs {
     /// Print the per-iteration log.
     #[arg(long)]
     pub verbose: bool,
+    /// Keep the path of the solve in the result: `trace`, the robots and free objects at
+    /// the start and after every accepted step (the viewer steps through it).
+    #[arg(long)]
+    pub trace: bool,
     /// Solve every problem of this JSON-lines file (docs/formats.md, "Batch problems"),
     /// in parallel, writing one result line each to --out as soon as it is solved; a rerun
     /// skips the problems already there.
@@ -85,6 +89,11 @@ fn apply_overrides(args: &SolveArgs, spec: &mut PostureSpec) -> Result<(), Strin
     if let Some(n) = args.max_iterations {
         for s in spec.settings.attempts_mut() {
             s.max_iterations = n;
+        }
+    }
+    if args.trace {
+        for s in spec.settings.attempts_mut() {
+            s.record_iterates = true;
         }
     }
     Ok(())

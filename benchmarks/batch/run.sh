@@ -3,6 +3,8 @@
 # problems with JOBS (default 2) threads, release build. Usage:
 #   bash benchmarks/batch/run.sh            # N=1000 JOBS=2
 #   N=200 JOBS=1 bash benchmarks/batch/run.sh
+#   bash benchmarks/batch/run.sh --max-restoration-iterations 50 --no-retry   # fast settings
+# Arguments are passed to `postura solve --batch` (settings overrides).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 repo="$(cd "$here/../.." && pwd)"
@@ -18,7 +20,7 @@ python3 "$here/make_problems.py" --n "$N" --out "$work/problems.jsonl"
 start=$(date +%s.%N)
 status=0
 target/release/postura solve --batch "$work/problems.jsonl" --out "$work/results.jsonl" \
-    --jobs "$JOBS" --robots "$SHARED/robots" || status=$?
+    --jobs "$JOBS" --robots "$SHARED/robots" "$@" || status=$?
 end=$(date +%s.%N)
 python3 - "$work/results.jsonl" "$start" "$end" "$N" "$JOBS" <<'PY'
 import json, statistics, sys

@@ -10,6 +10,7 @@ line's generator, so the starts (and hence some outcomes) differ from
 `solve_many` call (which parses every edited scenario, robot loading included).
 
     python benchmarks/python/batch_solve_many.py --n 200 --threads 2
+    python benchmarks/python/batch_solve_many.py --max-restoration-iterations 50 --no-retry
 """
 
 import argparse
@@ -35,6 +36,9 @@ def main():
     ap.add_argument("--robots", default=str(shared / "robots"))
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--max-restoration-iterations", type=int,
+                    help="restoration budget of every attempt (as `postura solve --max-restoration-iterations`)")
+    ap.add_argument("--no-retry", action="store_true", help="no fallback attempt (as `postura solve --no-retry`)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         path = pathlib.Path(d) / "problems.jsonl"
@@ -63,6 +67,13 @@ def main():
             x = float(x) + rng.uniform(-p, p)
             start[name] = min(max(x, lo), hi) if lo <= hi else x
         s.set_initial_joints(start)
+        solver = {}
+        if args.max_restoration_iterations is not None:
+            solver["max_restoration_iterations"] = args.max_restoration_iterations
+        if args.no_retry:
+            solver["fallback"] = []
+        if solver:
+            s.set_solver(**solver)
         scenarios.append(s)
     t1 = time.perf_counter()
     sols = postura.solve_many(scenarios, threads=args.threads)

@@ -104,3 +104,44 @@ fn trace_adds_the_path_and_changes_nothing_else() {
     }
     assert_eq!(plain, traced);
 }
+
+/// The result JSON of `postura solve SCENARIO ARGS... --json` (exit 1: not converged).
+fn solve_json(scenario: &Path, args: &[&str]) -> serde_json::Value {
+    let o = Command::new(env!("CARGO_BIN_EXE_postura"))
+        .arg("solve")
+        .arg(scenario)
+        .arg("--json")
+        .args(args)
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn restoration_budget_and_no_retry_override_the_scenario() {
+    // Two walls the hands cannot both reach: every attempt ends in restoration.
+    let ex = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/infeasible_two_walls.toml");
+    let default = solve_json(&ex, &[]);
+    assert_eq!(
+        default["failed_attempts"].as_array().unwrap().len(),
+        2,
+        "the retry ran"
+    );
+    let once = solve_json(&ex, &["--no-retry"]);
+    assert_eq!(once["failed_attempts"].as_array().unwrap().len(), 1);
+    assert!(once["iterations"].as_u64() < default["iterations"].as_u64());
+    let short = solve_json(&ex, &["--max-restoration-iterations", "3", "--no-retry"]);
+    assert_eq!(short["status"], "max_restoration_iterations");
+    // One main iteration finds the QP infeasible, then at most three of restoration.
+    assert!(
+        short["iterations"].as_u64().unwrap() <= 4,
+        "{}",
+        short["iterations"]
+    );
+}

@@ -41,6 +41,15 @@ pub struct SolveArgs {
     /// Maximum iterations (overrides the scenario).
     #[arg(long)]
     pub max_iterations: Option<usize>,
+    /// Maximum iterations of one restoration phase (overrides the scenario's
+    /// `max_restoration_iterations`): a small budget makes the solves that are going to
+    /// fail stop early (the batch benchmark's fast settings use 50).
+    #[arg(long)]
+    pub max_restoration_iterations: Option<usize>,
+    /// Solve once: no retry with the fallback settings after a failure (the scenario's
+    /// `[[solver.fallback]]`, by default one wide-trust-region retry).
+    #[arg(long)]
+    pub no_retry: bool,
     /// Solve this many times (rebuilding the problem each time) and report the median
     /// solve time: the posture benchmark (use a release build).
     #[arg(long, default_value_t = 1)]
@@ -90,6 +99,14 @@ fn apply_overrides(args: &SolveArgs, spec: &mut PostureSpec) -> Result<(), Strin
         for s in spec.settings.attempts_mut() {
             s.max_iterations = n;
         }
+    }
+    if let Some(n) = args.max_restoration_iterations {
+        for s in spec.settings.attempts_mut() {
+            s.max_restoration_iterations = n;
+        }
+    }
+    if args.no_retry {
+        spec.settings.fallbacks.clear();
     }
     if args.trace {
         for s in spec.settings.attempts_mut() {

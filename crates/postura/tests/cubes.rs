@@ -496,3 +496,29 @@ fn plot_draws_a_png_from_summaries() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
 }
+
+/// Individual BFGS updates (one approximation per row) give rows with negative curvature
+/// positive definite models; on these instances of three cubes the main phase then took
+/// accepted steps of 1e-9 while stationarity stayed near 0.5, up to the iteration limit.
+/// The model is now restarted after a tiny accepted step as after a tiny rejected one, and
+/// they converge to feasible stacks.
+#[test]
+fn individual_bfgs_restarts_a_model_that_crawls() {
+    let Some(path) = cubes_file(3) else {
+        return;
+    };
+    let set = CubeSet::from_path(&path).unwrap();
+    for index in [5, 30] {
+        let settings =
+            bench_cubes::bench_settings(HessianUpdate::Bfgs, HessianMode::Individual, None);
+        let mut solver = SqpSolver::new(settings);
+        let (o, r) =
+            cubes::solve_instance(&set, index, Formulation::Manifold, &mut solver).unwrap();
+        assert!(o.success, "instance {index}: {} ({})", o.status, r.message);
+        assert!(
+            r.iterations < 250,
+            "instance {index}: {} iterations",
+            r.iterations
+        );
+    }
+}

@@ -384,6 +384,11 @@ impl SqpSolver {
         st.last_rejected = !accepted;
         if accepted {
             st.qp_failure_reset = false;
+            // A tiny step that the filter accepts is the same symptom as a tiny rejected
+            // one: the model's curvature is far too large along the step (individual
+            // updates of rows with negative curvature, above all), and the iterates
+            // crawl. Restart the model, keeping the radius.
+            self.reset_after_tiny_step(st, step_norm);
             return Flow::Next;
         }
         self.after_rejection(problem, st, just_restored, evaluated, step_norm)
@@ -511,9 +516,7 @@ impl SqpSolver {
         let set = &self.settings;
         // A tiny rejected step means the quasi-Newton model is poor (typically
         // badly scaled curvature from noisy late updates): restart it once in a while.
-        if step_norm <= 1e-8 * (1.0 + inf_norm(&self.ws.x)) && st.iterations >= st.last_reset + 10 {
-            st.hmain.reset();
-            st.last_reset = st.iterations;
+        if self.reset_after_tiny_step(st, step_norm) {
             st.rho = set.rho_initial;
             return Flow::Next;
         }
@@ -526,6 +529,18 @@ impl SqpSolver {
         }
         st.rho = self.shrunk_radius(st.rho);
         Flow::Next
+    }
+
+    /// Restarts the main Hessian approximation when the step was tiny (‖z‖∞ ≤ 1e-8 (1 +
+    /// ‖x‖∞)) and the last restart is at least 10 iterations old. Returns whether it did.
+    fn reset_after_tiny_step(&self, st: &mut IterationState, step_norm: f64) -> bool {
+        let tiny = step_norm <= 1e-8 * (1.0 + inf_norm(&self.ws.x));
+        if tiny && st.iterations >= st.last_reset + 10 {
+            st.hmain.reset();
+            st.last_reset = st.iterations;
+            return true;
+        }
+        false
     }
 
     /// The second-order correction of a rejected main step; takes the corrected trial when

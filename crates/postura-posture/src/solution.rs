@@ -184,29 +184,43 @@ impl PostureProblem {
         })
     }
 
-    /// The free objects' placements at the point `x` of the problem, and the spec with
-    /// its free objects moved there (the spec itself when it has none).
-    fn posed_objects(&self, x: &[f64]) -> (Vec<ObjectPlacement>, Arc<PostureSpec>) {
+    /// The free objects' placements at the point `x` of the problem, with their
+    /// isometries.
+    fn object_placements(&self, x: &[f64]) -> Vec<(ObjectPlacement, Isometry3<f64>)> {
         let mut placements = Vec::new();
-        let mut posed = None::<PostureSpec>;
         for (oi, ids) in self.object_vars.iter().enumerate() {
             let Some([t, r]) = ids else { continue };
             let iso = crate::objects::object_isometry(
                 self.problem.variable_value(x, *t),
                 self.problem.variable_value(x, *r),
             );
-            let spec = posed.get_or_insert_with(|| (*self.spec).clone());
-            spec.environment[oi].set_placement(&iso);
             let q = iso.rotation;
-            placements.push(ObjectPlacement {
-                name: spec.environment[oi].name.clone(),
+            let placement = ObjectPlacement {
+                name: self.spec.environment[oi].name.clone(),
                 object: oi,
                 translation: iso.translation.vector,
                 rotation_wxyz: [q.w, q.i, q.j, q.k],
-            });
+            };
+            placements.push((placement, iso));
         }
-        let spec = posed.map_or_else(|| Arc::clone(&self.spec), Arc::new);
-        (placements, spec)
+        placements
+    }
+
+    /// The free objects' placements at the point `x` of the problem, and the spec with
+    /// its free objects moved there (the spec itself when it has none).
+    fn posed_objects(&self, x: &[f64]) -> (Vec<ObjectPlacement>, Arc<PostureSpec>) {
+        let placements = self.object_placements(x);
+        if placements.is_empty() {
+            return (Vec::new(), Arc::clone(&self.spec));
+        }
+        let mut spec = (*self.spec).clone();
+        for (p, iso) in &placements {
+            spec.environment[p.object].set_placement(iso);
+        }
+        (
+            placements.into_iter().map(|(p, _)| p).collect(),
+            Arc::new(spec),
+        )
     }
 
     /// Each robot's posture at the point `x` of the problem.
@@ -256,7 +270,11 @@ impl PostureProblem {
                 iteration: it.iteration,
                 phase: it.phase,
                 robots: self.robot_postures(&it.x),
-                objects: self.posed_objects(&it.x).0,
+                objects: self
+                    .object_placements(&it.x)
+                    .into_iter()
+                    .map(|(p, _)| p)
+                    .collect(),
             })
             .collect()
     }

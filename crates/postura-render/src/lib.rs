@@ -16,6 +16,7 @@
 pub mod draw;
 pub mod error;
 pub mod font;
+mod iterate;
 mod marks;
 pub mod mesh;
 pub mod raster;
@@ -25,6 +26,7 @@ pub mod view;
 pub use draw::{colors, render, RenderOptions, Rendering};
 pub use error::RenderError;
 pub use font::ensure_font;
+pub use iterate::result_at_iterate;
 pub use scene::{Scene, SceneOptions};
 pub use view::{Panel, View};
 

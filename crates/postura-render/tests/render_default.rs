@@ -3,7 +3,7 @@
 //! projects in each view.
 
 use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
-use postura_render::{colors, render_result, RenderOptions, SceneOptions};
+use postura_render::{colors, render_result, result_at_iterate, RenderOptions, SceneOptions};
 
 /// A robot pixel: the robot's orange at any shading (its channel ratios).
 fn is_robot(p: &[u8]) -> bool {
@@ -91,4 +91,59 @@ fn default_result_renders_robot_and_force_arrows_in_each_view() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Pixels of a picture matching `pred`.
+fn count(picture: &postura_render::Rendering, pred: fn(&[u8]) -> bool, name: &str) -> usize {
+    let dir = std::env::temp_dir().join(format!("postura-render-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    picture.write_png(&path).expect("write png");
+    let img = image::open(&path).expect("the PNG decodes").to_rgb8();
+    img.pixels().filter(|p| pred(&p.0)).count()
+}
+
+#[test]
+fn a_traced_result_renders_at_each_iterate() {
+    let mut spec = parse_scenario(DEFAULT_SCENARIO, "default", &ScenarioOptions::default())
+        .expect("default scenario");
+    for s in spec.settings.attempts_mut() {
+        s.record_iterates = true;
+    }
+    let solution = spec.build().expect("build").solve();
+    assert!(solution.status.is_converged(), "{}", solution.summary());
+    let result = solution.to_json();
+    let n = result["trace"].as_array().unwrap().len();
+    assert!(n > 2);
+    let draw = |k: usize| {
+        let posed = result_at_iterate(&result, k).expect("an iterate of the trace");
+        let picture = render_result(&posed, &SceneOptions::default(), &RenderOptions::default())
+            .expect("render");
+        (posed, picture)
+    };
+    // The start: the robots as the trace has them, no contacts (they are the solution's).
+    let (start, first) = draw(0);
+    assert_eq!(
+        start["robots"][0]["joints"],
+        result["trace"][0]["robots"][0]["joints"]
+    );
+    assert_ne!(start["robots"][0]["joints"], result["robots"][0]["joints"]);
+    assert!(start["contacts"].as_array().unwrap().is_empty());
+    assert!(count(&first, is_robot, "first.png") > 10_000);
+    assert_eq!(
+        count(&first, is_force, "first.png"),
+        0,
+        "no force arrows at the start"
+    );
+    // The last iterate is the solution, with its forces.
+    let (end, last) = draw(n - 1);
+    assert_eq!(end["robots"], result["robots"]);
+    assert!(count(&last, is_force, "last.png") > 100);
+    // Past the end, or without a trace: an error naming the trace.
+    let e = result_at_iterate(&result, n).unwrap_err().to_string();
+    assert!(e.contains("trace") && e.contains(&n.to_string()), "{e}");
+    let mut plain = result.clone();
+    plain.as_object_mut().unwrap().remove("trace");
+    let e = result_at_iterate(&plain, 0).unwrap_err().to_string();
+    assert!(e.contains("--trace"), "{e}");
 }

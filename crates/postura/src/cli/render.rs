@@ -2,7 +2,7 @@
 //! side and top views with the contact forces, friction cones, centre of mass and
 //! support polygon), drawn by [`postura_render`].
 use postura_posture::ScenarioOptions;
-use postura_render::{render_result, RenderOptions, SceneOptions};
+use postura_render::{render_result, result_at_iterate, RenderOptions, SceneOptions};
 use postura_robot::ShapeKind;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -28,6 +28,11 @@ pub struct RenderArgs {
     /// Picture height (pixels).
     #[arg(long, default_value_t = 900)]
     pub height: u32,
+    /// Draw the robots and free objects at this iterate of the result's `trace` (a result
+    /// of `postura solve --trace`; 0 is the start), without the solution's contacts
+    /// except at the last iterate.
+    #[arg(long)]
+    pub iterate: Option<usize>,
 }
 
 /// Runs `postura render`.
@@ -49,10 +54,29 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
         Ok(t) => t,
         Err(e) => return bad(format!("cannot read {}: {e}", args.result.display())),
     };
-    let result: serde_json::Value = match serde_json::from_str(&text) {
+    let mut result: serde_json::Value = match serde_json::from_str(&text) {
         Ok(v) => v,
         Err(e) => return bad(format!("{}: not JSON: {e}", args.result.display())),
     };
+    let mut caption = args
+        .result
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned());
+    if let Some(k) = args.iterate {
+        result = match result_at_iterate(&result, k) {
+            Ok(r) => r,
+            Err(e) => return bad(format!("{}: --iterate {k}: {e}", args.result.display())),
+        };
+        let frame = &result["trace"][k];
+        let n = result["trace"].as_array().map_or(0, Vec::len);
+        let what = format!(
+            "iterate {k} of {} (iteration {}, {})",
+            n.saturating_sub(1),
+            frame["iteration"],
+            frame["phase"].as_str().unwrap_or("?")
+        );
+        caption = Some(caption.map_or(what.clone(), |c| format!("{c}, {what}")));
+    }
     let scene_options = SceneOptions {
         robots_root: ScenarioOptions::resolve(args.robots.clone()).robots_root,
         result_dir: args.result.parent().map(PathBuf::from),
@@ -61,10 +85,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<ExitCode> {
     let options = RenderOptions {
         width: args.width,
         height: args.height,
-        caption: args
-            .result
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned()),
+        caption,
         shapes_label: label.into(),
     };
     let picture = match render_result(&result, &scene_options, &options) {

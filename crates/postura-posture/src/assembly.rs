@@ -216,6 +216,38 @@ impl<'s> Assembly<'s> {
         Ok(v)
     }
 
+    /// A solver variable with its typical step and optional simple bounds, and the same
+    /// variable as a leaf of the expression graph (at its initial value once projected and
+    /// clamped): the location variable of a contact surface, a free object's placement.
+    pub(crate) fn graph_variable(
+        &mut self,
+        item: &str,
+        name: &str,
+        manifold: ManifoldRef,
+        x: &[f64],
+        step: f64,
+        bounds: Option<(Vec<f64>, Vec<f64>)>,
+    ) -> Result<(VariableId, postura_expr::Variable), PostureError> {
+        let v = self
+            .b
+            .add_variable(name, manifold.clone(), x)
+            .map_err(pb(item))?;
+        let n = manifold.tangent_size();
+        self.b
+            .set_typical_step(v, &vec![step; n])
+            .map_err(pb(item))?;
+        if let Some((lo, hi)) = bounds {
+            self.b.set_bounds(v, &lo, &hi).map_err(pb(item))?;
+        }
+        let x = self.b.variables()[v.0].initial.clone();
+        let var = self
+            .graph
+            .context()
+            .variable(v, name, manifold, &x)
+            .map_err(|e| invalid(item, e.to_string()))?;
+        Ok((v, var))
+    }
+
     /// Each robot's variables: base translation (R^3) and rotation (SO(3)) for a
     /// free-flyer, the joints (R^nq) with their limits (2) as simple bounds.
     pub(crate) fn add_robot_variables(&mut self) -> Result<(), PostureError> {

@@ -618,9 +618,8 @@ impl Function for SelfCollision {
                             .distance_gradient(model, data, &d, a, Some(b), &mut self.grad)
                             .is_ok()
                         {
-                            for (c, g) in self.grad.iter().enumerate() {
-                                j[(row, c)] = *g;
-                            }
+                            j.view_mut((row, 0), (1, self.grad.len()))
+                                .copy_from_slice(&self.grad);
                         }
                     }
                 }
@@ -747,9 +746,8 @@ impl Function for EnvironmentCollision {
                             1.0,
                             &mut self.grad,
                         );
-                        for (c, g) in self.grad.iter().enumerate() {
-                            j[(row, c)] = *g;
-                        }
+                        j.view_mut((row, 0), (1, self.grad.len()))
+                            .copy_from_slice(&self.grad);
                     }
                 }
                 Obstacle::Solid(w) => match self.collision.distance_to_world(model, data, *i, w) {
@@ -761,9 +759,8 @@ impl Function for EnvironmentCollision {
                                 .distance_gradient(model, data, &d, *i, None, &mut self.grad)
                                 .is_ok()
                             {
-                                for (c, g) in self.grad.iter().enumerate() {
-                                    j[(row, c)] = *g;
-                                }
+                                j.view_mut((row, 0), (1, self.grad.len()))
+                                    .copy_from_slice(&self.grad);
                             }
                         }
                     }

@@ -176,21 +176,7 @@ impl Assembly<'_> {
         let s = postura_expr::Surface::Segment { half_length: *h };
         let u0 = s.parameter_near(&local.coords);
         let name = format!("{} location", c.name);
-        let m = s.manifold();
-        let v = self
-            .b
-            .add_variable(&name, m.clone(), &u0)
-            .map_err(pb(&item))?;
-        self.b.set_typical_step(v, &[0.05]).map_err(pb(&item))?;
-        if let Some((lo, hi)) = s.bounds() {
-            self.b.set_bounds(v, &lo, &hi).map_err(pb(&item))?;
-        }
-        let x = self.b.variables()[v.0].initial.clone();
-        let var = self
-            .graph
-            .context()
-            .variable(v, &name, m, &x)
-            .map_err(|e| invalid(&item, e.to_string()))?;
+        let (v, var) = self.graph_variable(&item, &name, s.manifold(), &u0, 0.05, s.bounds())?;
         let parent = self.graph.frame(&d)?;
         let f = postura_expr::surface_frame(&parent, &name, &s, &var)
             .map_err(|e| invalid(&item, e.to_string()))?;
@@ -357,9 +343,8 @@ impl Function for RobotRobotCollision {
                 .distance_gradient(ma, da, &d, i, None, &mut self.grad[0])
                 .is_ok()
             {
-                for (c, g) in self.grad[0].iter().enumerate() {
-                    jm[(row, c)] = *g;
-                }
+                jm.view_mut((row, 0), (1, self.grad[0].len()))
+                    .copy_from_slice(&self.grad[0]);
             }
             // The second robot's witness point seen as shape a of a distance whose normal
             // points away from it: its gradient −(−n)ᵀJ_b = nᵀJ_b.
@@ -373,9 +358,8 @@ impl Function for RobotRobotCollision {
                 .distance_gradient(mb, db, &flipped, j, None, &mut self.grad[1])
                 .is_ok()
             {
-                for (c, g) in self.grad[1].iter().enumerate() {
-                    jm[(row, nva + c)] = *g;
-                }
+                jm.view_mut((row, nva), (1, self.grad[1].len()))
+                    .copy_from_slice(&self.grad[1]);
             }
         }
     }

@@ -12,7 +12,7 @@
 //! On a curved surface the friction cone of the single contact force is written along the
 //! robot's contact frame axes (z_C along the normal at the solution), on the graph.
 
-use crate::assembly::{pb, Assembly};
+use crate::assembly::Assembly;
 use crate::entity::isometry;
 use crate::features::Feature;
 use crate::problem::*;
@@ -179,22 +179,8 @@ impl Assembly<'_> {
                 .ok_or_else(|| invalid(&item, "no starting location"))?;
             let m = s.manifold();
             let name = format!("{} location", c.name);
-            let v = self
-                .b
-                .add_variable(&name, m.clone(), &u0)
-                .map_err(pb(&item))?;
             let step = if m.repr_size() == 3 { 0.1 } else { 0.05 };
-            self.b
-                .set_typical_step(v, &vec![step; m.tangent_size()])
-                .map_err(pb(&item))?;
-            if let Some((lo, hi)) = s.bounds() {
-                self.b.set_bounds(v, &lo, &hi).map_err(pb(&item))?;
-            }
-            let x = self.b.variables()[v.0].initial.clone();
-            let ctx = self.graph.context().clone();
-            let var = ctx
-                .variable(v, &name, m, &x)
-                .map_err(|e| invalid(&item, e.to_string()))?;
+            let (v, var) = self.graph_variable(&item, &name, m, &u0, step, s.bounds())?;
             let sf = self.surface_parent(*surface, &place)?;
             let f =
                 surface_frame(&sf, &name, &s, &var).map_err(|e| invalid(&item, e.to_string()))?;

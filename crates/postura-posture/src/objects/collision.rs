@@ -101,9 +101,8 @@ impl Function for ObjectRobotCollision {
                 .distance_gradient(model, data, &d, si, None, &mut self.grad)
                 .is_ok()
             {
-                for (c, g) in self.grad.iter().enumerate() {
-                    j[(row, c)] = *g;
-                }
+                j.view_mut((row, 0), (1, self.grad.len()))
+                    .copy_from_slice(&self.grad);
             }
             // The object is shape b: moving it along the normal (a to b) increases d.
             object_columns(j, row, nv, (&r, &t), &d.point_b, &d.normal, 1.0);

@@ -212,17 +212,7 @@ impl Assembly<'_> {
             .enumerate()
             {
                 let name = format!("{} {what}", o.name);
-                let v = self
-                    .b
-                    .add_variable(&name, m.clone(), &x)
-                    .map_err(pb(&item))?;
-                self.b.set_typical_step(v, &[step; 3]).map_err(pb(&item))?;
-                let x = self.b.variables()[v.0].initial.clone();
-                let var = self
-                    .graph
-                    .context()
-                    .variable(v, &name, m, &x)
-                    .map_err(|e| invalid(&item, e.to_string()))?;
+                let (v, var) = self.graph_variable(&item, &name, m, &x, step, None)?;
                 ids[k] = v;
                 vars.push(var);
             }

@@ -75,6 +75,9 @@ def model_reference(path, rng, n_configs=4):
                 q[a : a + 3] = rng.uniform(-1, 1, 3) if k > 0 else q[a : a + 3]
                 quat = rng.normal(size=4) if k > 0 else q[a + 3 : a + 7]
                 q[a + 3 : a + 7] = quat / np.linalg.norm(quat)
+            elif t == mujoco.mjtJoint.mjJNT_BALL:
+                quat = rng.normal(size=4) if k > 0 else q[a : a + 4]
+                q[a : a + 4] = quat / np.linalg.norm(quat)
             elif t in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
                 lo, hi = (m.jnt_range[j] if m.jnt_limited[j] else (-np.pi, np.pi))
                 q[a] = rng.uniform(lo, hi) if k > 0 else q[a]

@@ -5,7 +5,7 @@
 //! angular velocity (world)]`, so that for a tangent step z the point moves by
 //! `J[0..3] z` and the link rotation becomes `exp([J[3..6] z]×) R_link` to first order.
 use crate::error::{check_len, RobotError};
-use crate::model::{JointKind, Model};
+use crate::model::{JointKind, Model, NodeJoint};
 use crate::spatial::axis_angle;
 use nalgebra::{DMatrixViewMut, Matrix3, Vector3};
 
@@ -42,7 +42,9 @@ impl Data {
         let nv = model.nv();
         let mut col_node = vec![0; nv];
         for node in 1..n {
-            col_node[model.base_nv() + node - 1] = node;
+            for c in model.node_columns(node) {
+                col_node[c] = node;
+            }
         }
         Data {
             rot: vec![Matrix3::identity(); n],
@@ -91,19 +93,28 @@ impl Model {
         let q = &x[self.base_repr()..];
         for i in 1..self.node_count() {
             let p = self.parent[i];
-            let j = &self.joints[i - 1];
             let rp = data.rot[p];
             let base_rot = rp * self.place_rot[i];
             let base_pos = data.pos[p] + rp * self.place_trans[i];
-            match j.kind {
-                JointKind::Revolute | JointKind::Continuous => {
-                    data.rot[i] = base_rot * axis_angle(&j.axis, q[i - 1]);
+            match self.node_joint[i] {
+                NodeJoint::Scalar(k) => {
+                    let j = &self.joints[k];
+                    match j.kind {
+                        JointKind::Revolute | JointKind::Continuous => {
+                            data.rot[i] = base_rot * axis_angle(&j.axis, q[k]);
+                            data.pos[i] = base_pos;
+                        }
+                        JointKind::Prismatic => {
+                            data.rot[i] = base_rot;
+                            data.pos[i] = base_pos + base_rot * (j.axis * q[k]);
+                        }
+                    }
+                }
+                NodeJoint::Ball(k) => {
+                    data.rot[i] = base_rot * self.ball_rotation(x, k);
                     data.pos[i] = base_pos;
                 }
-                JointKind::Prismatic => {
-                    data.rot[i] = base_rot;
-                    data.pos[i] = base_pos + base_rot * (j.axis * q[i - 1]);
-                }
+                NodeJoint::Root => unreachable!("node 0 is the only root node"),
             }
         }
         data.fk_done = true;
@@ -142,18 +153,31 @@ impl Model {
             }
         }
         for i in 1..self.node_count() {
-            let j = &self.joints[i - 1];
-            let a = data.rot[i] * j.axis;
-            let c = b + i - 1;
-            match j.kind {
-                JointKind::Prismatic => {
-                    data.col_w[c] = Vector3::zeros();
-                    data.col_v[c] = a;
+            match self.node_joint[i] {
+                NodeJoint::Scalar(k) => {
+                    let j = &self.joints[k];
+                    let a = data.rot[i] * j.axis;
+                    let c = b + k;
+                    match j.kind {
+                        JointKind::Prismatic => {
+                            data.col_w[c] = Vector3::zeros();
+                            data.col_v[c] = a;
+                        }
+                        _ => {
+                            data.col_w[c] = a;
+                            data.col_v[c] = data.pos[i].cross(&a);
+                        }
+                    }
                 }
-                _ => {
-                    data.col_w[c] = a;
-                    data.col_v[c] = data.pos[i].cross(&a);
+                NodeJoint::Ball(_) => {
+                    // Rotations about the child frame's axes (retraction B exp([dβ]×)).
+                    for (k, c) in self.node_columns(i).enumerate() {
+                        let a: Vector3<f64> = data.rot[i].column(k).into_owned();
+                        data.col_w[c] = a;
+                        data.col_v[c] = data.pos[i].cross(&a);
+                    }
                 }
+                NodeJoint::Root => unreachable!("node 0 is the only root node"),
             }
         }
         data.jac_done = true;
@@ -187,7 +211,9 @@ impl Model {
         let b = self.base_nv();
         let mut n = node;
         while n > 0 {
-            f(b + n - 1);
+            for c in self.node_columns(n).rev() {
+                f(c);
+            }
             n = self.parent[n];
         }
         for c in (0..b).rev() {

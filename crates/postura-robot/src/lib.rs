@@ -58,8 +58,9 @@ pub use mesh::{
     read_collada, read_mesh_file, read_polygon_mesh, PolygonMesh, TriangleMesh, MESH_EXTENSIONS,
 };
 pub use model::{
-    CollisionElement, CollisionMeshes, CollisionSource, FixedJointInfo, GeometrySpec, JointInfo,
-    JointKind, LinkInertial, LinkInfo, LoadOptions, Model, RootKind,
+    BallJointInfo, CollisionElement, CollisionMeshes, CollisionSource, FixedJointInfo,
+    GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo, LoadOptions, Model, NodeJoint,
+    RootKind,
 };
 pub use posture::{evaluate_statics, PostureFile, StaticsReport, WrenchSpec};
 pub use statics::{ExternalWrench, WRENCH_DERIVATIVE_COLUMNS};

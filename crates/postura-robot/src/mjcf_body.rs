@@ -1,4 +1,4 @@
-//! The MJCF body tree → [`Model`]: bodies as links, hinge and slide joints as nodes
+//! The MJCF body tree → [`Model`]: bodies as links, hinge, slide and ball joints as nodes
 //! (a body with several joints gets one node per joint, chained at their anchors, with
 //! link-less frames named `BODY/JOINT` in between), the free joint as the floating base,
 //! sites as frame links, geoms as collision elements and, where MuJoCo infers it, as
@@ -6,8 +6,8 @@
 use crate::error::RobotError;
 use crate::mjcf::{is_actuator, z_to_vec, Doc, FromGeom};
 use crate::model::{
-    CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
-    LoadOptions, Model, RootKind, TreeParts,
+    BallJointInfo, CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind,
+    LinkInertial, LinkInfo, LoadOptions, Model, NodeJoint, RootKind, TreeParts,
 };
 use crate::xml::Element;
 use nalgebra::{Matrix3, Vector3};
@@ -57,6 +57,10 @@ struct Builder<'d> {
     place_rot: Vec<Matrix3<f64>>,
     place_trans: Vec<Vector3<f64>>,
     joints: Vec<JointInfo>,
+    balls: Vec<BallJointInfo>,
+    node_joint: Vec<NodeJoint>,
+    /// The joints in document order (MuJoCo's `qpos` order, the free joint aside).
+    qpos_order: Vec<NodeJoint>,
     fixed: Vec<FixedJointInfo>,
     links: Vec<LinkInfo>,
     /// Joint index → (armature-free) MuJoCo `ref`, to map `<key qpos>`.
@@ -392,61 +396,27 @@ impl Builder<'_> {
                 self.doc.get(j, &jclass, "type").unwrap_or("hinge")
             };
             let kind = match jtype {
-                "hinge" => JointKind::Revolute,
-                "slide" => JointKind::Prismatic,
+                "hinge" => Some(JointKind::Revolute),
+                "slide" => Some(JointKind::Prismatic),
+                "ball" => None,
                 "free" => {
                     return Err(self.doc.err(j, "a free joint must be the only joint of a top-level body (the floating base)"));
                 }
                 other => {
                     return Err(RobotError::UnsupportedJoint {
                         joint: jname,
-                        kind: format!("MJCF {other} (in body `{name}`, {}; hinge and slide joints and a free base are supported)", self.doc.file.display()),
+                        kind: format!("MJCF {other} (in body `{name}`, {}; hinge, slide and ball joints and a free base are supported)", self.doc.file.display()),
                     })
                 }
             };
             let d = &*self.doc;
             let anchor = d.vec3(j, &jclass, "pos", Vector3::zeros())?;
-            let axis = d
-                .vec3(j, &jclass, "axis", Vector3::z())?
-                .try_normalize(1e-12)
-                .ok_or_else(|| d.err(j, "zero axis"))?;
-            let range = d.nums(j, &jclass, "range", 2)?;
-            let limited = match d.get(j, &jclass, "limited").unwrap_or("auto") {
-                "true" => true,
-                "false" => false,
-                _ => d.autolimits && range.is_some(),
-            };
-            let conv = |v: f64| {
-                if kind == JointKind::Revolute {
-                    d.angle(v)
-                } else {
-                    v
-                }
-            };
-            let reference = conv(d.nums(j, &jclass, "ref", 1)?.map_or(0.0, |v| v[0]));
-            let (kind, lower, upper) = match (limited, &range) {
-                (true, Some(r)) => (kind, conv(r[0]) - reference, conv(r[1]) - reference),
-                (true, None) => return Err(d.err(j, "limited joint without range")),
-                (false, _) if kind == JointKind::Revolute => {
-                    (JointKind::Continuous, f64::NEG_INFINITY, f64::INFINITY)
-                }
-                (false, _) => (kind, f64::NEG_INFINITY, f64::INFINITY),
-            };
-            if lower > upper {
-                return Err(d.err(j, format!("range [{lower}, {upper}]")));
-            }
             if d.nums(j, &jclass, "stiffness", 1)?
                 .is_some_and(|s| s[0] != 0.0)
             {
                 self.stiff.push(jname.clone());
             }
-            let effort = match (
-                d.get(j, &jclass, "actuatorfrclimited"),
-                d.nums(j, &jclass, "actuatorfrcrange", 2)?,
-            ) {
-                (Some("false"), _) | (_, None) => f64::INFINITY,
-                (_, Some(r)) => r[0].abs().max(r[1].abs()),
-            };
+            let effort = self.joint_force_limit(j, &jclass)?;
             // The new node sits at the anchor, axes of the body.
             let new = self.parent.len();
             self.parent.push(node);
@@ -464,18 +434,23 @@ impl Builder<'_> {
             } else {
                 self.links.len() // the body's link, added below
             };
-            self.joints.push(JointInfo {
-                name: jname.clone(),
-                kind,
-                axis,
-                lower,
-                upper,
-                effort,
-                velocity: f64::INFINITY,
-                parent_link: prev_link,
-                child_link: child,
-            });
-            self.refs.push(reference);
+            let nj = match kind {
+                Some(kind) => {
+                    let (info, reference) =
+                        self.scalar_joint(j, &jclass, (&jname, kind, effort), (prev_link, child))?;
+                    self.joints.push(info);
+                    self.refs.push(reference);
+                    NodeJoint::Scalar(self.joints.len() - 1)
+                }
+                None => {
+                    let effort = [effort; 3];
+                    let info = self.ball_joint(j, &jclass, (&jname, effort), (prev_link, child))?;
+                    self.balls.push(info);
+                    NodeJoint::Ball(self.balls.len() - 1)
+                }
+            };
+            self.node_joint.push(nj);
+            self.qpos_order.push(nj);
             prev_link = child;
             node = new;
             rot = Matrix3::identity();
@@ -484,6 +459,123 @@ impl Builder<'_> {
         }
         self.body_link(e, &class, (node, rot, trans), parent_link, last_joint)?;
         Ok(())
+    }
+
+    /// The `actuatorfrcrange` bound of a joint (+∞ without one).
+    fn joint_force_limit(&self, j: &Element, jclass: &str) -> Result<f64, RobotError> {
+        let d = &*self.doc;
+        Ok(
+            match (
+                d.get(j, jclass, "actuatorfrclimited"),
+                d.nums(j, jclass, "actuatorfrcrange", 2)?,
+            ) {
+                (Some("false"), _) | (_, None) => f64::INFINITY,
+                (_, Some(r)) => r[0].abs().max(r[1].abs()),
+            },
+        )
+    }
+
+    /// Whether a joint's `range` applies (`limited`, or a range under `autolimits`).
+    fn joint_limited(&self, j: &Element, jclass: &str) -> Result<Option<[f64; 2]>, RobotError> {
+        let d = &*self.doc;
+        let range = d.nums(j, jclass, "range", 2)?;
+        let limited = match d.get(j, jclass, "limited").unwrap_or("auto") {
+            "true" => true,
+            "false" => false,
+            _ => d.autolimits && range.is_some(),
+        };
+        match (limited, range) {
+            (true, Some(r)) => Ok(Some([r[0], r[1]])),
+            (true, None) => Err(d.err(j, "limited joint without range")),
+            (false, _) => Ok(None),
+        }
+    }
+
+    /// A hinge or slide joint (`name`, `kind`, force limit) between (`parent`, `child`)
+    /// links, with its MuJoCo `ref`.
+    fn scalar_joint(
+        &self,
+        j: &Element,
+        jclass: &str,
+        (jname, kind, effort): (&str, JointKind, f64),
+        (parent_link, child_link): (usize, usize),
+    ) -> Result<(JointInfo, f64), RobotError> {
+        let d = &*self.doc;
+        let axis = d
+            .vec3(j, jclass, "axis", Vector3::z())?
+            .try_normalize(1e-12)
+            .ok_or_else(|| d.err(j, "zero axis"))?;
+        let conv = |v: f64| {
+            if kind == JointKind::Revolute {
+                d.angle(v)
+            } else {
+                v
+            }
+        };
+        let reference = conv(d.nums(j, jclass, "ref", 1)?.map_or(0.0, |v| v[0]));
+        let (kind, lower, upper) = match self.joint_limited(j, jclass)? {
+            Some(r) => (kind, conv(r[0]) - reference, conv(r[1]) - reference),
+            None if kind == JointKind::Revolute => {
+                (JointKind::Continuous, f64::NEG_INFINITY, f64::INFINITY)
+            }
+            None => (kind, f64::NEG_INFINITY, f64::INFINITY),
+        };
+        if lower > upper {
+            return Err(d.err(j, format!("range [{lower}, {upper}]")));
+        }
+        let info = JointInfo {
+            name: jname.to_string(),
+            kind,
+            axis,
+            lower,
+            upper,
+            effort,
+            velocity: f64::INFINITY,
+            parent_link,
+            child_link,
+        };
+        Ok((info, reference))
+    }
+
+    /// A ball joint: its `range` upper bound is the largest rotation angle (MuJoCo
+    /// requires the lower bound to be 0).
+    fn ball_joint(
+        &self,
+        j: &Element,
+        jclass: &str,
+        (jname, effort): (&str, [f64; 3]),
+        (parent_link, child_link): (usize, usize),
+    ) -> Result<BallJointInfo, RobotError> {
+        let d = &*self.doc;
+        let max_angle = match self.joint_limited(j, jclass)? {
+            Some(r) if r[0] != 0.0 => {
+                return Err(d.err(
+                    j,
+                    format!(
+                        "ball joint range [{}, {}]: the lower bound must be 0",
+                        r[0], r[1]
+                    ),
+                ))
+            }
+            Some(r) if r[1].is_nan() || r[1] < 0.0 => {
+                return Err(d.err(
+                    j,
+                    format!(
+                        "ball joint range [0, {}]: the largest angle must be non-negative",
+                        r[1]
+                    ),
+                ))
+            }
+            Some(r) => d.angle(r[1]),
+            None => f64::INFINITY,
+        };
+        Ok(BallJointInfo {
+            name: jname.to_string(),
+            max_angle,
+            effort,
+            parent_link,
+            child_link,
+        })
     }
 
     /// The link of body `e` (on node `place.0` at (`place.1`, `place.2`) in its frame),
@@ -591,13 +683,16 @@ impl Builder<'_> {
     }
 }
 
-/// The torque limit each actuator puts on its joint, summed per joint; `None` when the
-/// model has no actuator.
+/// The torque limit each actuator puts on its joint, summed per joint (indexed as
+/// `targets` says: one-number joints, then ball joints) and per torque component (a
+/// one-number joint's in the first; a ball joint actuator's gear[0..3] is its axis in the
+/// child frame, so it bounds component k by |gear[k]| times its force bound); `None`
+/// when the model has no actuator.
 fn actuator_limits(
     doc: &mut Doc,
-    joint_by_name: &HashMap<String, usize>,
-    n: usize,
-) -> Result<Option<Vec<f64>>, RobotError> {
+    targets: &HashMap<String, usize>,
+    (n_scalar, n): (usize, usize),
+) -> Result<Option<Vec<[f64; 3]>>, RobotError> {
     let acts: Vec<Element> = doc
         .sections
         .iter()
@@ -607,7 +702,7 @@ fn actuator_limits(
     if acts.is_empty() {
         return Ok(None);
     }
-    let mut lim = vec![0.0; n];
+    let mut lim = vec![[0.0; 3]; n];
     for a in &acts {
         let aname = a
             .attr("name")
@@ -624,14 +719,18 @@ fn actuator_limits(
             );
             continue;
         };
-        let j = *joint_by_name
+        let j = *targets
             .get(&jn)
             .ok_or_else(|| doc.err(a, format!("unknown joint `{jn}`")))?;
-        let gear = doc
-            .nums(a, &class, "gear", 0)?
-            .and_then(|g| g.first().copied())
-            .unwrap_or(1.0)
-            .abs();
+        let mut gear = [1.0, 0.0, 0.0];
+        if let Some(g) = doc.nums(a, &class, "gear", 0)? {
+            for (k, v) in gear.iter_mut().enumerate() {
+                *v = g.get(k).map_or(0.0, |x| x.abs());
+            }
+        }
+        if j < n_scalar {
+            gear = [gear[0], 0.0, 0.0];
+        }
         let bound = |doc: &Doc, k: &str| -> Result<f64, RobotError> {
             let r = doc.nums(a, &class, &format!("{k}range"), 2)?;
             let on = match doc.get(a, &class, &format!("{k}limited")).unwrap_or("auto") {
@@ -662,7 +761,12 @@ fn actuator_limits(
         } else {
             f64::INFINITY
         };
-        lim[j] += gear * force.min(ctrl);
+        let bound = force.min(ctrl);
+        for k in 0..3 {
+            if gear[k] != 0.0 {
+                lim[j][k] += gear[k] * bound;
+            }
+        }
     }
     Ok(Some(lim))
 }
@@ -734,6 +838,9 @@ pub(crate) fn build(mut doc: Doc, options: &LoadOptions, dir: &Path) -> Result<M
         place_rot: vec![Matrix3::identity()],
         place_trans: vec![Vector3::zeros()],
         joints: Vec::new(),
+        balls: Vec::new(),
+        node_joint: vec![NodeJoint::Root],
+        qpos_order: Vec::new(),
         fixed: Vec::new(),
         links: Vec::new(),
         refs: Vec::new(),
@@ -861,15 +968,36 @@ fn finish(
             });
         }
     }
-    if let Some(lim) = actuator_limits(b.doc, &joint_by_name, b.joints.len())? {
-        for (j, l) in b.joints.iter_mut().zip(lim) {
-            if l == 0.0 {
+    let nj = b.joints.len();
+    for (i, j) in b.balls.iter().enumerate() {
+        if joint_by_name.insert(j.name.clone(), nj + i).is_some() {
+            return Err(RobotError::DuplicateName {
+                what: "joint",
+                name: j.name.clone(),
+            });
+        }
+    }
+    let sizes = (nj, nj + b.balls.len());
+    if let Some(lim) = actuator_limits(b.doc, &joint_by_name, sizes)? {
+        for (j, l) in b.joints.iter_mut().zip(&lim) {
+            if l[0] == 0.0 {
                 b.doc.ignore(
                     "joints without actuator (zero torque limit)",
                     j.name.clone(),
                 );
             }
-            j.effort = j.effort.min(l);
+            j.effort = j.effort.min(l[0]);
+        }
+        for (j, l) in b.balls.iter_mut().zip(&lim[nj..]) {
+            if l.contains(&0.0) {
+                b.doc.ignore(
+                    "ball joint axes without actuator (zero torque limit)",
+                    j.name.clone(),
+                );
+            }
+            for (e, l) in j.effort.iter_mut().zip(l) {
+                *e = e.min(*l);
+            }
         }
     }
     for s in std::mem::take(&mut b.stiff) {
@@ -925,7 +1053,9 @@ fn finish(
         body_parent: b.body_parent,
         place_rot: b.place_rot,
         place_trans: b.place_trans,
+        node_joint: b.node_joint,
         joints: b.joints,
+        balls: b.balls,
         fixed_joints: b.fixed,
         links: b.links,
         mesh_roots: vec![dir.to_path_buf()],
@@ -1010,18 +1140,15 @@ fn keyframes(
         .filter(|k| k.name == "key")
         .collect();
     let off = if free_in_file { 7 } else { 0 };
+    let expected = off + b.joints.len() + 4 * b.balls.len();
     for (i, k) in keys.iter().enumerate() {
         let Some(q) = b.doc.nums(k, "main", "qpos", 0)? else {
             continue;
         };
-        if q.len() != off + b.joints.len() {
+        if q.len() != expected {
             return Err(b.doc.err(
                 k,
-                format!(
-                    "qpos has {} numbers, the model {}",
-                    q.len(),
-                    off + b.joints.len()
-                ),
+                format!("qpos has {} numbers, the model {expected}", q.len()),
             ));
         }
         let mut x = Vec::new();
@@ -1030,7 +1157,33 @@ fn keyframes(
             let r = crate::spatial::quat_wxyz_to_matrix([q[3], q[4], q[5], q[6]]);
             x.extend_from_slice(r.as_slice());
         }
-        x.extend(q[off..].iter().zip(&b.refs).map(|(v, r)| v - r));
+        let mut scalars = vec![0.0; b.joints.len()];
+        let mut balls = vec![0.0; 9 * b.balls.len()];
+        let mut a = off;
+        for nj in &b.qpos_order {
+            match *nj {
+                NodeJoint::Scalar(j) => {
+                    scalars[j] = q[a] - b.refs[j];
+                    a += 1;
+                }
+                NodeJoint::Ball(j) => {
+                    let w = [q[a], q[a + 1], q[a + 2], q[a + 3]];
+                    let n2: f64 = w.iter().map(|v| v * v).sum();
+                    if n2.is_nan() || n2 <= 1e-18 {
+                        return Err(b.doc.err(
+                            k,
+                            format!("qpos of ball joint `{}`: zero quaternion", b.balls[j].name),
+                        ));
+                    }
+                    let r = crate::spatial::quat_wxyz_to_matrix(w);
+                    balls[9 * j..9 * j + 9].copy_from_slice(r.as_slice());
+                    a += 4;
+                }
+                NodeJoint::Root => {}
+            }
+        }
+        x.extend(scalars);
+        x.extend(balls);
         out.push((
             k.attr("name")
                 .map_or_else(|| format!("key{i}"), str::to_string),

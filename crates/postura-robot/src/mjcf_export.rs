@@ -5,7 +5,7 @@
 //! disabled collision pairs as contact exclusions. Read back with
 //! [`Model::from_mjcf_file`], it gives the same model.
 use crate::error::RobotError;
-use crate::model::{CollisionElement, GeometrySpec, JointKind, Model};
+use crate::model::{CollisionElement, GeometrySpec, JointKind, Model, NodeJoint};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::fmt::Write;
 
@@ -147,8 +147,24 @@ impl Writer<'_> {
             if m.is_free_flyer() {
                 let _ = writeln!(self.out, "{inner}<freejoint name=\"root\"/>");
             }
+        } else if let NodeJoint::Ball(k) = m.node_joint(n) {
+            let j = &m.ball_joints()[k];
+            let lim = if j.max_angle.is_finite() {
+                format!(" limited=\"true\" range=\"0 {}\"", j.max_angle)
+            } else {
+                " limited=\"false\"".into()
+            };
+            let _ = writeln!(
+                self.out,
+                "{inner}<joint name=\"{}\" type=\"ball\" pos=\"{}\"{lim}/>",
+                xml_escape(&j.name),
+                v3(&nt),
+            );
         } else {
-            let j = &m.joints()[n - 1];
+            let NodeJoint::Scalar(k) = m.node_joint(n) else {
+                unreachable!("node {n} is moved by a one-number joint");
+            };
+            let j = &m.joints()[k];
             let kind = if j.kind == JointKind::Prismatic {
                 "slide"
             } else {
@@ -218,7 +234,11 @@ impl Model {
                     .or_else(|| self.links().iter().position(|l| l.node == 0))
                     .unwrap_or(0)
             } else {
-                self.joints()[n - 1].child_link
+                match self.node_joint(n) {
+                    NodeJoint::Scalar(j) => self.joints()[j].child_link,
+                    NodeJoint::Ball(j) => self.ball_joints()[j].child_link,
+                    NodeJoint::Root => unreachable!("node 0 is the only root node"),
+                }
             };
         }
         let mut w = Writer {
@@ -227,7 +247,10 @@ impl Model {
             meshes: Vec::new(),
             principal,
         };
-        w.body(0, Matrix3::identity(), Vector3::zeros(), 0)?;
+        // The root body sits where its link sits in node 0's frame (the world for a
+        // fixed base; the identity for a free-flyer's base link).
+        let root = &self.links()[w.principal[0]];
+        w.body(0, root.rotation, root.translation, 0)?;
         let bodies = std::mem::take(&mut w.out);
         let g = self.gravity();
         let mut out = format!(
@@ -277,20 +300,35 @@ impl Model {
             out.push_str("  </contact>\n");
         }
         out.push_str("  <actuator>\n");
-        for j in self.joints() {
-            let lim = if j.effort.is_finite() {
-                format!(
-                    " ctrllimited=\"true\" ctrlrange=\"{} {}\"",
-                    -j.effort, j.effort
-                )
+        let ctrl = |e: f64| {
+            if e.is_finite() {
+                format!(" ctrllimited=\"true\" ctrlrange=\"{} {}\"", -e, e)
             } else {
                 " ctrllimited=\"false\"".into()
-            };
+            }
+        };
+        for j in self.joints() {
             let _ = writeln!(
                 out,
-                "    <motor name=\"{0}\" joint=\"{0}\" gear=\"1\"{lim}/>",
-                xml_escape(&j.name)
+                "    <motor name=\"{0}\" joint=\"{0}\" gear=\"1\"{1}/>",
+                xml_escape(&j.name),
+                ctrl(j.effort)
             );
+        }
+        // One motor per axis of the child frame: each bounds one torque component.
+        for j in self.ball_joints() {
+            for (k, (axis, gear)) in ["x", "y", "z"]
+                .iter()
+                .zip(["1 0 0", "0 1 0", "0 0 1"])
+                .enumerate()
+            {
+                let _ = writeln!(
+                    out,
+                    "    <motor name=\"{0}_{axis}\" joint=\"{0}\" gear=\"{gear}\"{1}/>",
+                    xml_escape(&j.name),
+                    ctrl(j.effort[k])
+                );
+            }
         }
         out.push_str("  </actuator>\n");
         let keys: Vec<_> = self.reference_postures().collect();
@@ -303,7 +341,16 @@ impl Model {
                     let u = UnitQuaternion::from_matrix(&Matrix3::from_column_slice(&x[3..12]));
                     q.extend([u.w, u.i, u.j, u.k]);
                 }
-                q.extend_from_slice(&x[self.base_repr()..]);
+                for n in 1..self.node_count() {
+                    match self.node_joint(n) {
+                        NodeJoint::Scalar(j) => q.push(x[self.joint_repr_index(j)]),
+                        NodeJoint::Ball(j) => {
+                            let u = UnitQuaternion::from_matrix(&self.ball_rotation(x, j));
+                            q.extend([u.w, u.i, u.j, u.k]);
+                        }
+                        NodeJoint::Root => {}
+                    }
+                }
                 let s: Vec<String> = q.iter().map(f64::to_string).collect();
                 let _ = writeln!(
                     out,

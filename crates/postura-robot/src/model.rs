@@ -1,25 +1,31 @@
 //! The immutable robot [`Model`]: kinematic tree, inertias, limits, collision geometry.
 //!
 //! # Kinematic tree
-//! Every URDF joint that moves (revolute, continuous, prismatic) becomes a *node*;
-//! node 0 is the root body (the URDF root link and everything fixed to it). Fixed
-//! joints are merged into their parent node: their child links keep their own frame,
-//! stored as a constant placement in the node frame, so every URDF link stays
+//! Every joint that moves (revolute, continuous, prismatic, and the MJCF ball joint)
+//! becomes a *node*; node 0 is the root body (the URDF root link and everything fixed to
+//! it). Fixed joints are merged into their parent node: their child links keep their own
+//! frame, stored as a constant placement in the node frame, so every URDF link stays
 //! addressable by name ([`Model::link_index`]). Nodes are numbered in depth-first
-//! order (children in the order their joints appear in the URDF), so the subtree of
-//! node `i` is the contiguous range `i..subtree_end(i)`. Movable joint `j` (0-based,
+//! order (children in the order their joints appear in the description), so the subtree
+//! of node `i` is the contiguous range `i..subtree_end(i)`. [`Model::node_joint`] tells
+//! which joint moves a node; without ball joints, movable joint `j` (0-based,
 //! [`Model::joints`]) is node `j + 1`.
 //!
 //! # Configuration and tangent layout
 //! For a free-flyer robot a configuration `x` stores
-//! `[t (3), R (9, column-major), q (nq)]` where `(t, R)` maps base-link (URDF root)
-//! coordinates to world coordinates; for a fixed base, just `q`. This is the
-//! representation of [`Model::configuration_manifold`] = R^3 × SO(3) × R^nq (or R^nq).
+//! `[t (3), R (9, column-major), q (nq), B_1 (9), …, B_nb (9)]` where `(t, R)` maps
+//! base-link (URDF root) coordinates to world coordinates, `q` holds the one-number
+//! joints and `B_b` the rotation of ball joint `b` (child frame in the joint's rest
+//! frame, column-major); for a fixed base, `[q, B_1, …]`. This is the representation of
+//! [`Model::configuration_manifold`] = R^3 × SO(3) × R^nq × SO(3)^nb (without the first
+//! two factors for a fixed base): a ball joint is a rotation variable, never three angles.
 //!
 //! Every Jacobian with respect to the configuration is given in *tangent coordinates*
-//! `[dt (3, world frame), dω (3, base body frame), dq (nq)]`, i.e. `nv = 6 + nq` columns
-//! (`nq` for a fixed base), consistent with the retraction
-//! `(t, R, q) ⊕ (dt, dω, dq) = (t + dt, R exp([dω]×), q + dq)`.
+//! `[dt (3, world frame), dω (3, base body frame), dq (nq), dβ_1 (3), …]`, i.e.
+//! `nv = 6 + nq + 3 nb` columns (without the first 6 for a fixed base), consistent with
+//! the retraction `(t, R, q, B) ⊕ (dt, dω, dq, dβ) = (t + dt, R exp([dω]×), q + dq,
+//! B exp([dβ]×))`: a ball joint's three columns are rotations about the axes of its
+//! child frame.
 use crate::error::{check_finite, check_len, RobotError};
 use crate::spatial::quat_wxyz_to_matrix;
 use crate::srdf::Srdf;
@@ -86,6 +92,35 @@ pub struct JointInfo {
     pub parent_link: usize,
     /// Index of the child link (whose frame is the joint frame).
     pub child_link: usize,
+}
+
+/// A ball (spherical) joint: three rotational degrees of freedom about one point, its
+/// configuration a rotation (an SO(3) factor of the configuration manifold).
+#[derive(Debug, Clone)]
+pub struct BallJointInfo {
+    /// Joint name.
+    pub name: String,
+    /// Largest rotation angle from the rest orientation (rad): the MJCF `range` upper
+    /// bound of a limited ball joint, +∞ when unlimited.
+    pub max_angle: f64,
+    /// Torque limits on the three torque components (N·m, about the child frame's x, y
+    /// and z axes), +∞ where none is given.
+    pub effort: [f64; 3],
+    /// Index of the parent link.
+    pub parent_link: usize,
+    /// Index of the child link (whose frame rotates about the joint).
+    pub child_link: usize,
+}
+
+/// The joint that moves a node relative to its parent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NodeJoint {
+    /// Node 0, the root body (moved by the free-flyer base, if any).
+    Root,
+    /// One-number joint `j` ([`Model::joints`]).
+    Scalar(usize),
+    /// Ball joint `b` ([`Model::ball_joints`]).
+    Ball(usize),
 }
 
 /// A fixed URDF joint (merged into its parent node; kept for information and export).
@@ -276,10 +311,18 @@ pub struct Model {
     pub(crate) node_inertia: Vec<Matrix3<f64>>,
     pub(crate) subtree_mass: Vec<f64>,
     pub(crate) joints: Vec<JointInfo>,
+    pub(crate) balls: Vec<BallJointInfo>,
+    /// The joint moving each node.
+    pub(crate) node_joint: Vec<NodeJoint>,
+    /// First tangent column of each node's joint (node 0: 0, the base columns).
+    pub(crate) node_col: Vec<usize>,
+    /// Node of every one-number joint.
+    pub(crate) joint_nodes: Vec<usize>,
     pub(crate) fixed_joints: Vec<FixedJointInfo>,
     pub(crate) links: Vec<LinkInfo>,
     pub(crate) link_by_name: HashMap<String, usize>,
     pub(crate) joint_by_name: HashMap<String, usize>,
+    pub(crate) ball_by_name: HashMap<String, usize>,
     pub(crate) disabled_pairs: Vec<(usize, usize)>,
     pub(crate) postures: Vec<(String, Vec<f64>)>,
     pub(crate) mesh_roots: Vec<PathBuf>,
@@ -302,8 +345,10 @@ pub(crate) struct TreeParts {
     pub body_parent: Vec<usize>,
     pub place_rot: Vec<Matrix3<f64>>,
     pub place_trans: Vec<Vector3<f64>>,
-    /// Movable joint `j` moves node `j + 1`.
+    /// The joint moving every node (node 0: [`NodeJoint::Root`]).
+    pub node_joint: Vec<NodeJoint>,
     pub joints: Vec<JointInfo>,
+    pub balls: Vec<BallJointInfo>,
     pub fixed_joints: Vec<FixedJointInfo>,
     pub links: Vec<LinkInfo>,
     pub mesh_roots: Vec<PathBuf>,
@@ -562,13 +607,17 @@ impl Model {
     pub fn nq(&self) -> usize {
         self.joints.len()
     }
-    /// Number of tangent coordinates: 6 + nq (free-flyer) or nq.
-    pub fn nv(&self) -> usize {
-        self.base_nv() + self.joints.len()
+    /// Number of ball joints.
+    pub fn ball_count(&self) -> usize {
+        self.balls.len()
     }
-    /// Number of configuration numbers: 12 + nq (free-flyer) or nq.
+    /// Number of tangent coordinates: 6 + nq + 3 nb (free-flyer) or nq + 3 nb.
+    pub fn nv(&self) -> usize {
+        self.base_nv() + self.joints.len() + 3 * self.balls.len()
+    }
+    /// Number of configuration numbers: 12 + nq + 9 nb (free-flyer) or nq + 9 nb.
     pub fn repr_size(&self) -> usize {
-        self.base_repr() + self.joints.len()
+        self.base_repr() + self.joints.len() + 9 * self.balls.len()
     }
     /// 6 for a free-flyer, else 0: the offset of joint columns in tangent vectors.
     pub fn base_nv(&self) -> usize {
@@ -590,13 +639,67 @@ impl Model {
     pub fn node_count(&self) -> usize {
         self.parent.len()
     }
-    /// The configuration manifold R^3 × SO(3) × R^nq (free-flyer) or R^nq.
+    /// The configuration manifold R^3 × SO(3) × R^nq × SO(3)^nb (free-flyer), or
+    /// R^nq × SO(3)^nb.
     pub fn configuration_manifold(&self) -> ManifoldRef {
         self.manifold.clone()
     }
-    /// Movable joints, in configuration order.
+    /// Movable one-number joints, in configuration order.
     pub fn joints(&self) -> &[JointInfo] {
         &self.joints
+    }
+    /// Ball joints, in configuration order (after the one-number joints).
+    pub fn ball_joints(&self) -> &[BallJointInfo] {
+        &self.balls
+    }
+    /// Index of a ball joint by name.
+    pub fn ball_index(&self, name: &str) -> Result<usize, RobotError> {
+        self.ball_by_name
+            .get(name)
+            .copied()
+            .ok_or_else(|| RobotError::UnknownJoint(name.to_string()))
+    }
+    /// Position of ball joint `b`'s rotation (9 numbers, column-major) in a
+    /// configuration vector.
+    pub fn ball_repr_index(&self, b: usize) -> usize {
+        self.base_repr() + self.joints.len() + 9 * b
+    }
+    /// First of ball joint `b`'s three columns in a tangent vector.
+    pub fn ball_tangent_index(&self, b: usize) -> usize {
+        self.base_nv() + self.joints.len() + 3 * b
+    }
+    /// The rotation of ball joint `b` in configuration `x`.
+    pub fn ball_rotation(&self, x: &[f64], b: usize) -> Matrix3<f64> {
+        let o = self.ball_repr_index(b);
+        Matrix3::from_column_slice(&x[o..o + 9])
+    }
+    /// Sets the rotation of ball joint `b` in configuration `x`.
+    pub fn set_ball_rotation(&self, x: &mut [f64], b: usize, r: &Matrix3<f64>) {
+        let o = self.ball_repr_index(b);
+        x[o..o + 9].copy_from_slice(r.as_slice());
+    }
+    /// The joint moving `node`.
+    pub fn node_joint(&self, node: usize) -> NodeJoint {
+        self.node_joint[node]
+    }
+    /// The tangent columns of a node's joint: one for a one-number joint, three for a
+    /// ball joint, the base columns (or none) for node 0.
+    pub fn node_columns(&self, node: usize) -> std::ops::Range<usize> {
+        let c = self.node_col[node];
+        c..c + match self.node_joint[node] {
+            NodeJoint::Root => self.base_nv(),
+            NodeJoint::Scalar(_) => 1,
+            NodeJoint::Ball(_) => 3,
+        }
+    }
+    /// Per-torque-row limits on the joint part of the generalized forces (nv − base
+    /// numbers: the one-number joints' effort limits, then three per ball joint).
+    pub fn torque_limits(&self) -> Vec<f64> {
+        let mut out = self.effort_limits();
+        for b in &self.balls {
+            out.extend(b.effort);
+        }
+        out
     }
     /// Fixed joints (merged).
     pub fn fixed_joints(&self) -> &[FixedJointInfo] {
@@ -668,6 +771,9 @@ impl Model {
         for (j, info) in self.joints.iter().enumerate() {
             x[off + j] = 0.0f64.clamp(info.lower.min(info.upper), info.upper.max(info.lower));
         }
+        for b in 0..self.balls.len() {
+            self.set_ball_rotation(&mut x, b, &Matrix3::identity());
+        }
         x
     }
     /// Lower and upper joint limits, in joint order.
@@ -683,7 +789,7 @@ impl Model {
     }
     /// Node of movable joint `j`.
     pub fn joint_node(&self, j: usize) -> usize {
-        j + 1
+        self.joint_nodes[j]
     }
     /// Parent node of a node (node 0 has none).
     pub fn node_parent(&self, node: usize) -> Option<usize> {
@@ -693,9 +799,9 @@ impl Model {
     pub fn subtree_end(&self, node: usize) -> usize {
         self.subtree_end[node]
     }
-    /// Tangent column of a node's joint (None for the root).
+    /// First tangent column of a node's joint (None for the root).
     pub fn node_column(&self, node: usize) -> Option<usize> {
-        (node > 0).then(|| self.base_nv() + node - 1)
+        (node > 0).then(|| self.node_col[node])
     }
     /// Mass, centre of mass (node frame) and inertia about the centre of mass (node
     /// axes) of a node: all links rigidly attached to it merged.
@@ -855,6 +961,12 @@ impl Model {
             .enumerate()
             .map(|(i, j)| (j.name.clone(), i))
             .collect();
+        let ball_by_name = t
+            .balls
+            .iter()
+            .enumerate()
+            .map(|(i, j)| (j.name.clone(), i))
+            .collect();
         let mut m = Model {
             name: t.name,
             root: t.root,
@@ -868,10 +980,15 @@ impl Model {
             node_inertia,
             subtree_mass: Vec::new(),
             joints: t.joints,
+            balls: t.balls,
+            node_joint: t.node_joint,
+            node_col: Vec::new(),
+            joint_nodes: Vec::new(),
             fixed_joints: t.fixed_joints,
             links: t.links,
             link_by_name,
             joint_by_name,
+            ball_by_name,
             disabled_pairs: Vec::new(),
             postures: Vec::new(),
             mesh_roots: t.mesh_roots,
@@ -891,16 +1008,31 @@ impl Model {
             let p = self.parent[i];
             self.subtree_mass[p] += self.subtree_mass[i];
         }
-        let nq = self.joints.len();
-        self.manifold = match self.root {
-            RootKind::FreeFlyer => {
-                if nq > 0 {
-                    make::product(vec![make::real(3), make::so3(), make::real(nq)])
-                } else {
-                    make::pose()
+        let (b, nq) = (self.base_nv(), self.joints.len());
+        self.joint_nodes = vec![0; nq];
+        self.node_col = vec![0; n];
+        for (i, nj) in self.node_joint.iter().enumerate() {
+            match *nj {
+                NodeJoint::Root => {}
+                NodeJoint::Scalar(j) => {
+                    self.joint_nodes[j] = i;
+                    self.node_col[i] = b + j;
                 }
+                NodeJoint::Ball(k) => self.node_col[i] = b + nq + 3 * k,
             }
-            RootKind::Fixed => make::real(nq),
+        }
+        let mut parts = Vec::new();
+        if self.root == RootKind::FreeFlyer {
+            parts.extend([make::real(3), make::so3()]);
+        }
+        if nq > 0 || parts.is_empty() {
+            parts.push(make::real(nq));
+        }
+        parts.extend((0..self.balls.len()).map(|_| make::so3()));
+        self.manifold = if parts.len() == 1 {
+            parts.remove(0)
+        } else {
+            make::product(parts)
         };
     }
 }

@@ -26,8 +26,8 @@ pub struct BasePlacement {
     pub rotation_wxyz: [f64; 4],
 }
 
-/// A posture file: `{"base": {...}, "joints": {name: value}}` (base optional; ignored
-/// for a fixed base).
+/// A posture file: `{"base": {...}, "joints": {name: value}, "ball_joints": {name:
+/// [w, x, y, z]}}` (base optional, ignored for a fixed base; ball joints optional).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PostureFile {
@@ -37,6 +37,10 @@ pub struct PostureFile {
     /// Joint values by name (missing joints take their neutral value).
     #[serde(default)]
     pub joints: BTreeMap<String, f64>,
+    /// Ball-joint rotations by name, unit quaternions (w, x, y, z) of the child frame in
+    /// the joint's rest frame (missing ones at the identity).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub ball_joints: BTreeMap<String, [f64; 4]>,
 }
 
 /// One external wrench in a file.
@@ -84,9 +88,28 @@ pub struct StaticsReport {
     pub link_placements_world: Ordered<LinkPlacement>,
     /// Every movable joint, in model order.
     pub joint_torques: Ordered<f64>,
+    /// Every ball joint, in model order: the torque about the child frame's x, y, z.
+    #[serde(skip_serializing_if = "ball_torques_empty")]
+    pub ball_joint_torques: Ordered<[f64; 3]>,
     /// Warnings for the caller to print (joints outside their limits); not serialized.
     #[serde(skip)]
     pub warnings: Vec<String>,
+}
+
+fn ball_torques_empty(t: &Ordered<[f64; 3]>) -> bool {
+    t.0.is_empty()
+}
+
+/// A unit quaternion (within [`QUATERNION_NORM_TOLERANCE`]) or an error naming `field`.
+fn check_unit_quaternion(field: &str, q: &[f64; 4]) -> Result<(), RobotError> {
+    let n = q.iter().map(|a| a * a).sum::<f64>().sqrt();
+    if (n - 1.0).abs().is_nan() || (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+        return Err(RobotError::InvalidValue {
+            field: format!("{field} (must be a unit quaternion)"),
+            value: format!("{q:?} (norm {n})"),
+        });
+    }
+    Ok(())
 }
 
 /// Largest unit-norm error accepted in a posture file's quaternion.
@@ -104,15 +127,20 @@ impl PostureFile {
     /// 1e-3), known joints; returns one warning per joint outside its limits.
     pub fn check(&self, model: &Model) -> Result<Vec<String>, RobotError> {
         if let Some(b) = &self.base {
-            let n = b.rotation_wxyz.iter().map(|a| a * a).sum::<f64>().sqrt();
-            if (n - 1.0).abs().is_nan() || (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-                return Err(RobotError::InvalidValue {
-                    field: "base.rotation_wxyz (must be a unit quaternion)".into(),
-                    value: format!("{:?} (norm {n})", b.rotation_wxyz),
-                });
-            }
+            check_unit_quaternion("base.rotation_wxyz", &b.rotation_wxyz)?;
         }
         let mut warnings = Vec::new();
+        for (name, q) in &self.ball_joints {
+            let b = &model.ball_joints()[model.ball_index(name)?];
+            check_unit_quaternion(&format!("ball_joints.{name}"), q)?;
+            let angle = 2.0 * q[0].abs().min(1.0).acos();
+            if angle > b.max_angle {
+                warnings.push(format!(
+                    "ball joint `{name}` turns by {angle} rad, beyond its largest angle {}",
+                    b.max_angle
+                ));
+            }
+        }
         for (name, &v) in &self.joints {
             let j = &model.joints()[model.joint_index(name)?];
             if v < j.lower || v > j.upper {
@@ -132,7 +160,13 @@ impl PostureFile {
             None => ([0.0; 3], [1.0, 0.0, 0.0, 0.0]),
         };
         let joints: Vec<(String, f64)> = self.joints.iter().map(|(k, v)| (k.clone(), *v)).collect();
-        model.configuration_from_named(t, q, &joints)
+        let mut x = model.configuration_from_named(t, q, &joints)?;
+        for (name, q) in &self.ball_joints {
+            check_unit_quaternion(&format!("ball_joints.{name}"), q)?;
+            let b = model.ball_index(name)?;
+            model.set_ball_rotation(&mut x, b, &crate::spatial::quat_wxyz_to_matrix(*q));
+        }
+        Ok(x)
     }
 }
 
@@ -160,6 +194,11 @@ fn check_report_finite(r: &StaticsReport) -> Result<(), RobotError> {
     for (name, t) in &r.joint_torques.0 {
         if !t.is_finite() {
             return Err(overflow("torque of joint", name));
+        }
+    }
+    for (name, t) in &r.ball_joint_torques.0 {
+        if !t.iter().all(|v| v.is_finite()) {
+            return Err(overflow("torque of ball joint", name));
         }
     }
     Ok(())
@@ -210,9 +249,19 @@ pub fn evaluate_statics(
         .enumerate()
         .map(|(j, info)| (info.name.clone(), tau[b + j]))
         .collect();
+    let ball_torques = model
+        .ball_joints()
+        .iter()
+        .enumerate()
+        .map(|(k, info)| {
+            let c = model.ball_tangent_index(k);
+            (info.name.clone(), [tau[c], tau[c + 1], tau[c + 2]])
+        })
+        .collect();
     let report = StaticsReport {
         link_placements_world: Ordered(placements),
         joint_torques: Ordered(torques),
+        ball_joint_torques: Ordered(ball_torques),
         warnings,
     };
     check_report_finite(&report)?;

@@ -161,10 +161,11 @@ impl Model {
         let nn = self.node_count();
         // Q_m = v_k × F_m + P_m ω_k − ω_k tr P_m for every joint column k of node m.
         for m in 1..nn {
-            let k = b + m - 1;
-            let (vk, wk) = (data.col_v[k], data.col_w[k]);
-            let pm = &data.pf[m];
-            data.qcol[k] = vk.cross(&data.f[m]) + pm * wk - wk * pm.trace();
+            for k in self.node_columns(m) {
+                let (vk, wk) = (data.col_v[k], data.col_w[k]);
+                let pm = &data.pf[m];
+                data.qcol[k] = vk.cross(&data.f[m]) + pm * wk - wk * pm.trace();
+            }
         }
         for c in 0..nv {
             if b == 6 && c < 3 {
@@ -175,22 +176,24 @@ impl Model {
             let (f, mo, pf) = (data.f[n], data.mo[n], &data.pf[n]);
             let tr = pf.trace();
             let g = vc.cross(&f) + wc.cross(&mo) + pf.transpose() * wc - wc * tr;
-            // Columns moving the whole subtree of n: ancestors (incl. own and base rotation).
-            if n > 0 {
-                let mut a = n;
-                while a > 0 {
-                    let k = b + a - 1;
+            // Columns moving the whole subtree of n: ancestors' and n's own (all three of
+            // a ball joint, which turn each other's axes like the base rotation's do),
+            // then the base rotation.
+            let mut a = n;
+            while a > 0 {
+                for k in self.node_columns(a) {
                     dtau_dq[(c, k)] = -data.col_w[k].dot(&g);
-                    a = self.parent[a];
                 }
+                a = self.parent[a];
             }
             for k in (b.saturating_sub(3))..b {
                 dtau_dq[(c, k)] = -data.col_w[k].dot(&g);
             }
             // Columns inside the subtree of n.
             for m in (n + 1)..self.subtree_end[n].min(nn) {
-                let k = b + m - 1;
-                dtau_dq[(c, k)] = -wc.dot(&data.qcol[k]);
+                for k in self.node_columns(m) {
+                    dtau_dq[(c, k)] = -wc.dot(&data.qcol[k]);
+                }
             }
         }
         crate::kinematics::zero_columns(&mut dtau_dw);

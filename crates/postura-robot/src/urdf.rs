@@ -2,7 +2,7 @@
 use crate::error::RobotError;
 use crate::model::{
     CollisionElement, FixedJointInfo, GeometrySpec, JointInfo, JointKind, LinkInertial, LinkInfo,
-    Model, RootKind, TreeParts,
+    Model, NodeJoint, RootKind, TreeParts,
 };
 use crate::spatial::rpy_to_matrix;
 use nalgebra::{Matrix3, Vector3};
@@ -454,7 +454,11 @@ pub(crate) fn build_model(
         parent,
         place_rot,
         place_trans,
+        node_joint: std::iter::once(NodeJoint::Root)
+            .chain((0..joints.len()).map(NodeJoint::Scalar))
+            .collect(),
         joints,
+        balls: Vec::new(),
         fixed_joints,
         links: out_links,
         mesh_roots,

@@ -77,6 +77,20 @@ fn models() -> Vec<(String, Model)> {
             humanoid::model(RootKind::Fixed).unwrap(),
         ),
     ];
+    // Ball joints (SO(3) factors of the configuration) at the hips and shoulders.
+    let balls = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/robots/mjcf_ball_humanoid.xml"
+    );
+    for root in [RootKind::FreeFlyer, RootKind::Fixed] {
+        let opts = LoadOptions {
+            root,
+            ..Default::default()
+        };
+        let m = Model::from_file(balls, &opts).unwrap();
+        assert_eq!(m.ball_count(), 4);
+        v.push((format!("ball-joint humanoid {root:?}"), m));
+    }
     if let Some(talos) = shared_data_for_tests("robots/talos_data/robots/talos_reduced.urdf") {
         v.push((
             "talos".into(),

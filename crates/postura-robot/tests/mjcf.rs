@@ -228,12 +228,21 @@ fn mjcf_reader_features() {
 #[test]
 fn mjcf_errors_name_the_file_and_line() {
     let o = LoadOptions::default();
+    let screw = ARM.replace(
+        r#"type="slide" axis="1 0 0" range="0 0.2" limited="true""#,
+        r#"type="screw""#,
+    );
+    let e = Model::from_mjcf_str(&screw, ".", &o).unwrap_err();
+    assert!(matches!(e, RobotError::UnsupportedJoint { .. }), "{e}");
+    assert!(e.to_string().contains("screw"), "{e}");
     let ball = ARM.replace(
         r#"type="slide" axis="1 0 0" range="0 0.2" limited="true""#,
-        r#"type="ball""#,
+        r#"type="ball" range="10 20" limited="true""#,
     );
-    let e = Model::from_mjcf_str(&ball, ".", &o).unwrap_err();
-    assert!(matches!(e, RobotError::UnsupportedJoint { .. }), "{e}");
+    let e = Model::from_mjcf_str(&ball, ".", &o)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lower bound must be 0"), "{e}");
     let bad = ARM.replace(r#"euler="0 0 90""#, r#"euler="0 0 x""#);
     let e = Model::from_mjcf_str(&bad, ".", &o).unwrap_err().to_string();
     assert!(e.contains("line 11") && e.contains("euler"), "{e}");

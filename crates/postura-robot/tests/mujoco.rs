@@ -1,6 +1,7 @@
 //! The MJCF reader against MuJoCo itself: body placements, centre of mass, gravity
 //! torques and body inertias of MJCF humanoids shipped in PyPI packages (gymnasium,
-//! dm_control) and of the built-in humanoid's MJCF export.
+//! dm_control), of the built-in humanoid's MJCF export and of the example humanoid with
+//! ball joints (`examples/robots/mjcf_ball_humanoid.xml`).
 //!
 //! The test writes the built-in humanoid's MJCF, runs `scripts/mujoco_reference.py`
 //! with the Python interpreter named by `POSTURA_MUJOCO_PYTHON` (a virtual environment
@@ -19,7 +20,7 @@ fn fs(v: &Value) -> Vec<f64> {
 }
 
 /// Our configuration for MuJoCo's `qpos` (free joint first; hinge and slide values
-/// measured from `qpos0`, the joint's `ref`).
+/// measured from `qpos0`, the joint's `ref`; a ball joint's quaternion as its rotation).
 fn configuration(model: &Model, joints: &[Value], qpos: &[f64]) -> Vec<f64> {
     let mut x = model.neutral_configuration();
     for j in joints {
@@ -34,6 +35,16 @@ fn configuration(model: &Model, joints: &[Value], qpos: &[f64]) -> Vec<f64> {
                     qpos[a + 6],
                 ]);
                 x[3..12].copy_from_slice(r.as_slice());
+            }
+            1 => {
+                let b = model.ball_index(j["name"].as_str().unwrap()).unwrap();
+                let r = postura_robot::spatial::quat_wxyz_to_matrix([
+                    qpos[a],
+                    qpos[a + 1],
+                    qpos[a + 2],
+                    qpos[a + 3],
+                ]);
+                model.set_ball_rotation(&mut x, b, &r);
             }
             2 | 3 => {
                 let k = model.joint_index(j["name"].as_str().unwrap()).unwrap();
@@ -113,6 +124,10 @@ fn compare(reference: &Value) -> usize {
             let d = j["dofadr"].as_u64().unwrap() as usize;
             let (ours, theirs): (Vec<f64>, Vec<f64>) = if j["type"].as_u64() == Some(0) {
                 (tau[..6].to_vec(), bias[d..d + 6].to_vec())
+            } else if j["type"].as_u64() == Some(1) {
+                let c = model
+                    .ball_tangent_index(model.ball_index(j["name"].as_str().unwrap()).unwrap());
+                (tau[c..c + 3].to_vec(), bias[d..d + 3].to_vec())
             } else {
                 let k = model.joint_index(j["name"].as_str().unwrap()).unwrap();
                 (vec![tau[model.joint_tangent_index(k)]], vec![bias[d]])
@@ -149,16 +164,31 @@ fn kinematics_statics_and_inertias_match_mujoco() {
         .arg(script)
         .arg(&out)
         .arg(&mjcf)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../examples/robots/mjcf_ball_humanoid.xml"
+        ))
         .status()
         .expect("running the MuJoCo reference script");
     assert!(status.success(), "{script} failed");
     let reference: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let models = reference["models"].as_array().unwrap();
     assert!(
-        models.len() >= 3,
-        "the built-in humanoid and at least two packaged humanoids: {} models",
+        models.len() >= 4,
+        "the built-in humanoid, the ball-joint humanoid and at least two packaged humanoids: {} models",
         models.len()
     );
+    let ball_models = models
+        .iter()
+        .filter(|m| {
+            m["joints"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|j| j["type"] == 1)
+        })
+        .count();
+    assert!(ball_models >= 1, "a model with ball joints is compared");
     for m in models {
         let n = compare(m);
         eprintln!(

@@ -56,6 +56,7 @@ fn check(reference: &str, urdf: &str) {
         let posture = PostureFile {
             base: Some(c.base.clone()),
             joints: c.joints.clone(),
+            ball_joints: Default::default(),
         };
         let rep = evaluate_statics(&model, &posture, &c.external_wrenches).unwrap();
         assert_eq!(

@@ -2,7 +2,7 @@
 //! run inverse statics on a posture (conventions of docs/formats.md, "Postures and wrenches").
 use anyhow::Context;
 use postura_robot::{
-    evaluate_statics, humanoid, load_robot, posture, Model, PostureFile, RootKind,
+    evaluate_statics, humanoid, load_robot, posture, Model, NodeJoint, PostureFile, RootKind,
 };
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -145,8 +145,13 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
                 }
             );
             println!("mass: {:.6} kg", m.total_mass());
+            let balls = if m.ball_count() > 0 {
+                format!(" and {} ball joints", m.ball_count())
+            } else {
+                String::new()
+            };
             println!(
-                "degrees of freedom: {} joints, configuration size {}, tangent size {}",
+                "degrees of freedom: {} joints{balls}, configuration size {}, tangent size {}",
                 m.nq(),
                 m.repr_size(),
                 m.nv()
@@ -167,11 +172,28 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
                     fmt_limit(j.velocity)
                 );
             }
+            if m.ball_count() > 0 {
+                println!("ball joints ({}):", m.ball_count());
+                println!(
+                    "  {:<28} {:>10} {:>29}",
+                    "name", "max angle", "effort (x, y, z)"
+                );
+                for b in m.ball_joints() {
+                    let e: Vec<String> = b.effort.iter().map(|e| fmt_limit(*e)).collect();
+                    println!(
+                        "  {:<28} {:>10} {:>29}",
+                        b.name,
+                        fmt_limit(b.max_angle),
+                        e.join(", ")
+                    );
+                }
+            }
             println!("links ({}):", m.links().len());
             for l in m.links() {
-                let body = match m.node_column(l.node) {
-                    Some(c) => m.joints()[c - m.base_nv()].name.clone(),
-                    None => "root".into(),
+                let body = match m.node_joint(l.node) {
+                    NodeJoint::Scalar(j) => m.joints()[j].name.clone(),
+                    NodeJoint::Ball(j) => m.ball_joints()[j].name.clone(),
+                    NodeJoint::Root => "root".into(),
                 };
                 println!(
                     "  {:<34} mass {:>9.4} kg  moves with {}",
@@ -219,6 +241,7 @@ pub fn run(cmd: RobotCommand) -> anyhow::Result<ExitCode> {
                 None => PostureFile {
                     base: None,
                     joints: Default::default(),
+                    ball_joints: Default::default(),
                 },
             };
             let w = match wrenches {

@@ -520,7 +520,8 @@ def _configuration(model, r, at, fixed):
         t = _vec(base["translation"], f"{at}.base.translation")
         q = _vec(base["rotation_wxyz"], f"{at}.base.rotation_wxyz", 4)
     joints = {k: float(v) for k, v in (r.get("joints") or {}).items()}
-    return model.configuration(translation=t, rotation_wxyz=q, joints=joints), q
+    balls = {k: _vec(v, f"{at}.ball_joints.{k}", 4) for k, v in (r.get("ball_joints") or {}).items()}
+    return model.configuration(translation=t, rotation_wxyz=q, joints=joints, ball_joints=balls), q
 
 
 def _hull_2d(p):

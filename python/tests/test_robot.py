@@ -143,3 +143,76 @@ def test_builtin_humanoid_statics_balance():
     tau, base = r.static_torques(sol.q, ws, base=True)
     assert np.max(np.abs(base)) < 1e-6 * r.mass * 9.81
     assert np.all(np.abs(tau) <= r.effort + 1e-6)
+
+
+def _axis_angle(axis, a):
+    """Rotation matrix about a unit axis."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k
+
+
+def _quat_wxyz(r):
+    """A unit quaternion (w, x, y, z) of a rotation matrix with w > 0 (small rotations)."""
+    w = 0.5 * np.sqrt(1.0 + np.trace(r))
+    return np.array([w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+                     (r[1, 0] - r[0, 1]) / (4 * w)])
+
+
+def test_ball_joints_are_quaternions_in_q_and_move_a_leg_like_three_hinges(repo):
+    """The MJCF humanoid with ball hips against the same robot with three hip hinges."""
+    balls = postura.Robot.from_urdf(repo / "examples/robots/mjcf_ball_humanoid.xml")
+    hinges = postura.Robot.from_urdf(repo / "examples/robots/mjcf_humanoid.xml")
+    assert balls.ball_joint_names == ["left_hip", "right_hip", "left_shoulder", "right_shoulder"]
+    assert len(balls.neutral()) == 7 + len(balls.joint_names) + 4 * 4
+    a, b, c = 0.3, -0.2, -0.5
+    rot = _axis_angle([1, 0, 0], a) @ _axis_angle([0, 0, 1], b) @ _axis_angle([0, 1, 0], c)
+    qb = balls.configuration(joints={"left_knee": 0.7},
+                             ball_joints={"left_hip": list(_quat_wxyz(rot))})
+    qh = hinges.configuration(joints={"left_knee": 0.7, "left_hip_x": a, "left_hip_z": b,
+                                      "left_hip_y": c})
+    fb, fh = balls.forward_kinematics(qb), hinges.forward_kinematics(qh)
+    for link in ["left_thigh", "left_shin", "left_sole"]:
+        np.testing.assert_allclose(fb[link], fh[link], atol=1e-12)
+    # Gravity torques: the ball's three (child-frame axes) give the hip moment that the
+    # three hinge torques give along their axes.
+    tb, tbase = balls.static_torques(qb, base=True)
+    th, thbase = hinges.static_torques(qh, base=True)
+    np.testing.assert_allclose(tbase, thbase, atol=1e-9)
+    k = len(balls.joint_names)
+    moment = fb["left_thigh"][:3, :3] @ tb[k:k + 3]
+    names = hinges.joint_names
+    axes = []
+    for axis, n in [([1, 0, 0], "left_hip_x"), ([0, 0, 1], "left_hip_z"), ([0, 1, 0], "left_hip_y")]:
+        parent = fh["pelvis"][:3, :3]
+        if n == "left_hip_x":
+            r = parent
+        elif n == "left_hip_z":
+            r = parent @ _axis_angle([1, 0, 0], a)
+        else:
+            r = parent @ _axis_angle([1, 0, 0], a) @ _axis_angle([0, 0, 1], b)
+        axes.append(r @ np.array(axis, float))
+    tau = [th[names.index(n)] for n in ["left_hip_x", "left_hip_z", "left_hip_y"]]
+    np.testing.assert_allclose(moment, np.linalg.solve(np.array(axes), tau), atol=1e-9)
+    with pytest.raises(postura.Error, match="ball joints"):
+        balls.to_pinocchio_q(qb)
+    with pytest.raises(postura.Error, match="ball_joints\\['left_hip'\\]"):
+        balls.configuration(ball_joints={"left_hip": [0, 0, 0, 0]})
+
+
+def test_a_ball_joint_posture_solves_and_balances(repo):
+    """The ball-joint example through Python: its quaternions, and statics recomputed."""
+    s = postura.Scenario.from_file(repo / "examples/mjcf_ball_humanoid_reach.toml")
+    sol = postura.solve(s)
+    assert sol.converged and sol.verification["verified"]
+    r = postura.Robot.from_urdf(repo / "examples/robots/mjcf_ball_humanoid.xml")
+    robot = sol.robots[0]
+    assert sorted(robot["ball_joints"]) == sorted(r.ball_joint_names)
+    assert len(sol.q) == 7 + len(r.joint_names) + 16
+    for i, name in enumerate(r.ball_joint_names):
+        w = sol.q[7 + len(r.joint_names) + 4 * i:][:4]
+        np.testing.assert_allclose(w, robot["ball_joints"][name])
+    ws = [{"link": c["link"], "point_world": c["point_world"], "force_world": c["force_world"],
+           "torque_world": c["torque_world"]} for c in sol.contacts]
+    tau, base = r.static_torques(sol.q, ws, base=True)
+    assert np.max(np.abs(base)) < 1e-6 * r.mass * 9.81
+    assert len(tau) == len(r.joint_names) + 12

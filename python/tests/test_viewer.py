@@ -158,6 +158,29 @@ def test_slider_steps_through_the_iterates(viser):
         server.stop()
 
 
+def test_ball_joints_pose_the_links(viser):
+    """A result with ball joints: the viewer poses each link where the result's
+    quaternions put it (checked against forward kinematics of the result's `q`)."""
+    import postura.view as pv
+
+    sol = postura.solve(postura.Scenario(str(REPO / "examples" / "mjcf_ball_humanoid_reach.toml")))
+    assert sol.converged
+    result = json.loads(sol.to_json())
+    assert set(result["robots"][0]["ball_joints"]) == {"left_hip", "right_hip", "left_shoulder", "right_shoulder"}
+    robot = postura.Robot.from_urdf(REPO / "examples" / "robots" / "mjcf_ball_humanoid.xml")
+    poses = robot.forward_kinematics(sol.q)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        counts = pv.build_scene(server, result, robots=REPO / "examples")
+        handles = server.scene._handle_from_node_name
+        assert counts["warnings"] == []
+        for link in ("left_thigh", "left_shin", "left_forearm", "right_forearm"):
+            h = handles[f"/robot0/{link}"]
+            np.testing.assert_allclose(h.position, np.asarray(poses[link])[:3, 3], atol=1e-9)
+    finally:
+        server.stop()
+
+
 def test_results_from_a_path_a_dict_and_capsules(viser, default_solution, default_result_file):
     import postura.view as pv
 

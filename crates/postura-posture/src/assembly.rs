@@ -274,12 +274,32 @@ impl<'s> Assembly<'s> {
                 self.variable(&item, name, make::so3(), rot.as_slice(), 0.1, &mut reg)?;
             }
             let name = format!("{} joints", rs.name);
-            let init = &rs.initial[m.base_repr()..];
+            let init = &rs.initial[m.base_repr()..m.base_repr() + m.nq()];
             let q = self.variable(&item, name, make::real(m.nq()), init, 0.1, &mut reg)?;
             let (lo, hi) = m.joint_limits();
             let lo: Vec<f64> = lo.iter().zip(&hi).map(|(l, h)| l.min(*h)).collect();
             let hi: Vec<f64> = lo.iter().zip(&hi).map(|(l, h)| l.max(*h)).collect();
             self.b.set_bounds(q, &lo, &hi).map_err(pb(&item))?;
+            let mut limited_balls = Vec::new();
+            for (k, ball) in m.ball_joints().iter().enumerate() {
+                let o = m.ball_repr_index(k);
+                let rot = crate::build::orthonormalize(&Matrix3::from_column_slice(
+                    &rs.initial[o..o + 9],
+                ));
+                let name = format!("{} ball joint {}", rs.name, ball.name);
+                let v = self.variable(&item, name, make::so3(), rot.as_slice(), 0.1, &mut reg)?;
+                if ball.max_angle < std::f64::consts::PI {
+                    limited_balls.push((v, k));
+                }
+            }
+            for (v, k) in limited_balls {
+                let ball = &m.ball_joints()[k];
+                let f = BallJointLimit::new(format!("{} {} limit", rs.name, ball.name));
+                let lo = [ball.max_angle.cos()];
+                self.b
+                    .add_constraint(f, &[v], &lo, &[f64::INFINITY])
+                    .map_err(pb(&item))?;
+            }
             let state = shared_robot(Arc::clone(m));
             self.graph.add_robot(&rs.name, &reg, state.clone())?;
             self.robot_vars.push(RobotVars {
@@ -489,13 +509,13 @@ impl<'s> Assembly<'s> {
         let mut hi = vec![0.0; m];
         if rs.torque_limits {
             let base = if eq && !on_graph { 6 } else { 0 };
-            for (j, e) in rs.model.effort_limits().iter().enumerate() {
+            for (j, e) in rs.model.torque_limits().iter().enumerate() {
                 let e = if *e > 0.0 { *e } else { f64::INFINITY };
                 lo[base + j] = -e / unit;
                 hi[base + j] = e / unit;
             }
             for &(j, l, h) in &rs.torque_bounds {
-                if j >= rs.model.nq() {
+                if j >= m - base {
                     return Err(invalid(
                         &item,
                         format!("torque bound on joint index {j} out of range"),
@@ -704,7 +724,8 @@ impl<'s> Assembly<'s> {
                     ));
                 }
                 let free = rs.model.is_free_flyer();
-                let f = PostureCost::new(*weight, *base_weight, reference.clone(), free);
+                let balls = rs.model.ball_count();
+                let f = PostureCost::new(*weight, *base_weight, reference.clone(), free, balls);
                 let vars = self.robot_vars[*robot].vars.clone();
                 self.b.add_cost(f, &vars).map_err(pb(&item))?;
             }
@@ -728,7 +749,7 @@ impl<'s> Assembly<'s> {
                     spec.robot_wrench_args(*robot, rv, &self.force_vars, &self.surface_vars);
                 let scale: Vec<f64> = spec.robots[*robot]
                     .model
-                    .effort_limits()
+                    .torque_limits()
                     .iter()
                     .map(|e| if *e > 0.0 && e.is_finite() { *e } else { 1.0 })
                     .collect();

@@ -312,7 +312,7 @@ impl Function for Statics {
     }
     fn output_size(&self) -> usize {
         let nv = self.core.dq.nrows();
-        let b = nv - lock(&self.core.robot).model.nq();
+        let b = lock(&self.core.robot).model.base_nv();
         self.base_rows + if self.joint_rows { nv - b } else { 0 }
     }
     fn jacobian_space(&self) -> JacobianSpace {
@@ -771,30 +771,93 @@ impl Function for EnvironmentCollision {
     }
 }
 
+/// The joint limit (2) of a ball joint: `cos θ = (tr B − 1)/2 ≥ cos θ_max`, θ the angle
+/// of the joint's rotation B (its one argument, an SO(3) variable). Smooth everywhere,
+/// unlike θ itself at B = I; its gradient along `B exp([β]×)` is
+/// `½ (B₂₃ − B₃₂, B₃₁ − B₁₃, B₁₂ − B₂₁)`.
+pub struct BallJointLimit {
+    name: String,
+}
+
+impl BallJointLimit {
+    /// A limit row named `name`.
+    pub fn new(name: String) -> Self {
+        Self { name }
+    }
+}
+
+impl Function for BallJointLimit {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn output_size(&self) -> usize {
+        1
+    }
+    fn jacobian_space(&self) -> JacobianSpace {
+        JacobianSpace::Tangent
+    }
+    fn evaluate(
+        &mut self,
+        args: Args<'_>,
+        value: &mut [f64],
+        jac: Option<DMatrixViewMut<'_, f64>>,
+    ) {
+        let b = Matrix3::from_column_slice(args.get(0));
+        value[0] = 0.5 * (b.trace() - 1.0);
+        if let Some(mut j) = jac {
+            j[(0, 0)] = 0.5 * (b[(1, 2)] - b[(2, 1)]);
+            j[(0, 1)] = 0.5 * (b[(2, 0)] - b[(0, 2)]);
+            j[(0, 2)] = 0.5 * (b[(0, 1)] - b[(1, 0)]);
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // Costs.
 // ---------------------------------------------------------------------------------------
 
-/// Distance to a reference posture: `w Σ (q_j − q*_j)²` over the joints, plus
-/// `w_b (‖t − t*‖² + ‖log(R*ᵀR)‖²)`-like base terms (`½‖R − R*‖²_F`, smooth) for a
-/// free-flyer when `base_weight > 0`.
+/// Distance to a reference posture: `w Σ (q_j − q*_j)²` over the joints and
+/// `w Σ ½‖B_b − B*_b‖²_F` over the ball joints (θ² to second order in the angle θ
+/// between B and B*), plus `w_b (‖t − t*‖² + ½‖R − R*‖²_F)` for a free-flyer base when
+/// `base_weight > 0`.
 pub struct PostureCost {
     weight: f64,
     base_weight: f64,
     reference: Vec<f64>,
     free_flyer: bool,
+    balls: usize,
 }
 
 impl PostureCost {
-    /// `reference` is a full configuration of the robot.
-    pub fn new(weight: f64, base_weight: f64, reference: Vec<f64>, free_flyer: bool) -> Self {
+    /// `reference` is a full configuration of the robot (layout in
+    /// [`postura_robot::model`]), with `balls` ball joints.
+    pub fn new(
+        weight: f64,
+        base_weight: f64,
+        reference: Vec<f64>,
+        free_flyer: bool,
+        balls: usize,
+    ) -> Self {
         Self {
             weight,
             base_weight,
             reference,
             free_flyer,
+            balls,
         }
     }
+}
+
+/// `3 − tr(R*ᵀ R)` (= ½‖R − R*‖²_F) and its gradient along `R exp([ω]×)`:
+/// `d tr(M exp[ω]×)/dω = (M₂₃ − M₃₂, M₃₁ − M₁₃, M₁₂ − M₂₁)` with M = R*ᵀR, negated.
+fn rotation_distance(r: &[f64], reference: &[f64]) -> (f64, Vector3<f64>) {
+    let m = Matrix3::from_column_slice(reference).transpose() * Matrix3::from_column_slice(r);
+    let g = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    );
+    (3.0 - m.trace(), g)
 }
 
 impl Function for PostureCost {
@@ -813,11 +876,12 @@ impl Function for PostureCost {
         value: &mut [f64],
         mut jac: Option<DMatrixViewMut<'_, f64>>,
     ) {
-        let (q, qoff, col0) = if self.free_flyer {
-            (args.get(2), 12, 6)
+        let (qarg, qoff, col0) = if self.free_flyer {
+            (2, 12, 6)
         } else {
-            (args.get(0), 0, 0)
+            (0, 0, 0)
         };
+        let q = args.get(qarg);
         let mut s = 0.0;
         if let Some(j) = jac.as_mut() {
             zero_jacobian(j);
@@ -829,6 +893,17 @@ impl Function for PostureCost {
                 j[(0, col0 + k)] = 2.0 * self.weight * d;
             }
         }
+        for b in 0..self.balls {
+            let off = qoff + q.len() + 9 * b;
+            let (d, g) = rotation_distance(args.get(qarg + 1 + b), &self.reference[off..off + 9]);
+            s += self.weight * d;
+            if let Some(j) = jac.as_mut() {
+                let c = col0 + q.len() + 3 * b;
+                for k in 0..3 {
+                    j[(0, c + k)] = self.weight * g[k];
+                }
+            }
+        }
         if self.free_flyer && self.base_weight > 0.0 {
             let t = args.get(0);
             for k in 0..3 {
@@ -838,18 +913,9 @@ impl Function for PostureCost {
                     j[(0, k)] = 2.0 * self.base_weight * d;
                 }
             }
-            // ½‖R − R*‖² = 3 − tr(R*ᵀ R); d/dω (body) of −tr(R*ᵀ R exp[ω]) = −vee-part.
-            let r = Matrix3::from_column_slice(args.get(1));
-            let rs = Matrix3::from_column_slice(&self.reference[3..12]);
-            let m = rs.transpose() * r;
-            s += self.base_weight * (3.0 - m.trace());
+            let (d, g) = rotation_distance(args.get(1), &self.reference[3..12]);
+            s += self.base_weight * d;
             if let Some(j) = jac.as_mut() {
-                // d tr(M exp[ω]) = tr(M [ω]×) = −ω·vee(M − Mᵀ)... written out:
-                let g = Vector3::new(
-                    m[(2, 1)] - m[(1, 2)],
-                    m[(0, 2)] - m[(2, 0)],
-                    m[(1, 0)] - m[(0, 1)],
-                );
                 for k in 0..3 {
                     j[(0, 3 + k)] = self.base_weight * g[k];
                 }

@@ -69,9 +69,11 @@ pub struct RobotSpec {
     pub initial_base_given: bool,
     /// Torque limits (3) from the effort limits.
     pub torque_limits: bool,
-    /// Torque bounds `(joint, lower, upper)` (N·m, or N for a prismatic joint) that
-    /// replace the effort limits ±e of those joints when `torque_limits` is on; equal
-    /// bounds impose a torque (e.g. a lever that must be held at 20 N·m).
+    /// Torque bounds `(row, lower, upper)` (N·m, or N for a prismatic joint) that
+    /// replace the effort limits ±e of those torque rows when `torque_limits` is on;
+    /// equal bounds impose a torque (e.g. a lever that must be held at 20 N·m). Rows are
+    /// those of [`postura_robot::Model::torque_limits`]: joint `j` is row `j`, and the
+    /// ball joints' three components follow the joints.
     pub torque_bounds: Vec<(usize, f64, f64)>,
     /// Self-collision (4) with this threshold ε.
     pub self_collision: Option<f64>,

@@ -76,6 +76,8 @@ pub struct RobotPosture {
     pub rotation_wxyz: [f64; 4],
     /// Joint values, in model order, with names.
     pub joints: Vec<(String, f64)>,
+    /// Ball-joint rotations as unit quaternions (w, x, y, z), in model order, with names.
+    pub ball_joints: Vec<(String, [f64; 4])>,
     /// The full configuration.
     pub configuration: Vec<f64>,
 }
@@ -248,6 +250,18 @@ impl PostureProblem {
                 .enumerate()
                 .map(|(j, info)| (info.name.clone(), cfg[off + j]))
                 .collect();
+            let ball_joints = rs
+                .model
+                .ball_joints()
+                .iter()
+                .enumerate()
+                .map(|(b, info)| {
+                    (
+                        info.name.clone(),
+                        quat_wxyz(&rs.model.ball_rotation(&cfg, b)),
+                    )
+                })
+                .collect();
             robots.push(RobotPosture {
                 name: rs.name.clone(),
                 source: rs.source.clone(),
@@ -255,6 +269,7 @@ impl PostureProblem {
                 translation: t,
                 rotation_wxyz: q,
                 joints,
+                ball_joints,
                 configuration: cfg,
             });
         }
@@ -514,6 +529,14 @@ fn robot_json(r: &RobotPosture) -> serde_json::Value {
         json!({"translation": r.translation.as_slice(), "rotation_wxyz": r.rotation_wxyz}),
     );
     o.insert("joints".into(), Value::Object(joints));
+    if !r.ball_joints.is_empty() {
+        let balls: Map<String, Value> = r
+            .ball_joints
+            .iter()
+            .map(|(n, q)| (n.clone(), json!(q)))
+            .collect();
+        o.insert("ball_joints".into(), Value::Object(balls));
+    }
     Value::Object(o)
 }
 

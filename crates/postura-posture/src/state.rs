@@ -52,14 +52,12 @@ pub fn lock(robot: &SharedRobot) -> MutexGuard<'_, RobotState> {
     }
 }
 
-/// Number of function arguments that make up a robot's configuration: 3 for a
-/// free-flyer (translation R^3, rotation SO(3), joints R^nq), 1 for a fixed base.
+/// Number of function arguments that make up a robot's configuration: translation
+/// R^3 and rotation SO(3) for a free-flyer, the joints R^nq, then one SO(3) per ball
+/// joint.
 pub fn robot_arg_count(model: &Model) -> usize {
-    if model.is_free_flyer() {
-        3
-    } else {
-        1
-    }
+    let base = if model.is_free_flyer() { 2 } else { 0 };
+    base + 1 + model.ball_count()
 }
 
 impl RobotState {

@@ -504,7 +504,18 @@ fn joint_limits(model: &Model, x: &[f64], subject: &str, tol: &VerifyTolerances)
             );
         }
     }
-    if model.joints().is_empty() {
+    for (b, info) in model.ball_joints().iter().enumerate() {
+        let angle = rotation_angle(&model.ball_rotation(x, b));
+        let excess = angle - info.max_angle;
+        if excess > worst || excess.is_nan() {
+            worst = if excess.is_nan() { f64::NAN } else { excess };
+            name = format!(
+                "ball joint '{}' turned by {angle:.6} rad, at most {}",
+                info.name, info.max_angle
+            );
+        }
+    }
+    if model.joints().is_empty() && model.ball_joints().is_empty() {
         worst = 0.0;
     }
     Check::new(
@@ -517,18 +528,7 @@ fn joint_limits(model: &Model, x: &[f64], subject: &str, tol: &VerifyTolerances)
     )
 }
 
-/// The rotation angle of `a` (a rotation matrix), in [0, π], accurate near 0 and near π.
-pub fn rotation_angle(a: &Matrix3<f64>) -> f64 {
-    let s = 0.5
-        * Vector3::new(
-            a[(2, 1)] - a[(1, 2)],
-            a[(0, 2)] - a[(2, 0)],
-            a[(1, 0)] - a[(0, 1)],
-        )
-        .norm();
-    let c = 0.5 * (a.trace() - 1.0);
-    s.atan2(c)
-}
+pub use postura_robot::spatial::rotation_angle;
 
 /// The angle between two vectors, in [0, π].
 fn vector_angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
@@ -905,19 +905,28 @@ fn torque_limits(
         Err(e) => return Check::failed(CheckKind::TorqueLimits, subject, e.to_string()),
     };
     let b = model.base_nv();
+    let efforts = model.torque_limits();
+    let name_of = |j: usize| match model.joints().get(j) {
+        Some(info) => format!("joint '{}'", info.name),
+        None => {
+            let k = j - model.nq();
+            let axis = ["x", "y", "z"][k % 3];
+            format!("ball joint '{}' ({axis})", model.ball_joints()[k / 3].name)
+        }
+    };
     // Worst by the excess over each joint's own tolerance; effort ≤ 0 means no limit.
     let mut best: Option<(f64, f64, f64, String)> = None;
-    for (j, info) in model.joints().iter().enumerate() {
+    for (j, &effort) in efforts.iter().enumerate() {
         let bound = rs.torque_bounds.iter().find(|x| x.0 == j);
-        if info.effort <= 0.0 && bound.is_none() {
+        if effort <= 0.0 && bound.is_none() {
             continue;
         }
-        let (lo, hi) = bound.map_or((-info.effort, info.effort), |x| (x.1, x.2));
+        let (lo, hi) = bound.map_or((-effort, effort), |x| (x.1, x.2));
         let t = tau[b + j];
         let excess = (lo - t).max(t - hi);
         // Relative to the effort limit, or to the bounds' size where the URDF has none.
-        let size = if info.effort > 0.0 {
-            info.effort
+        let size = if effort > 0.0 {
+            effort
         } else {
             lo.abs().max(hi.abs()).max(1.0)
         };
@@ -934,7 +943,7 @@ fn torque_limits(
                 },
                 excess,
                 tj,
-                format!("joint '{}' τ = {t:.6} N·m, bounds [{lo}, {hi}]", info.name),
+                format!("{} τ = {t:.6} N·m, bounds [{lo}, {hi}]", name_of(j)),
             ));
         }
     }

@@ -411,6 +411,7 @@ fn every_example_is_covered() {
         "humanoid_wall.toml",
         "humanoids_push_hands.toml",
         "infeasible_two_walls.toml",
+        "mjcf_ball_humanoid_reach.toml",
         "mjcf_humanoid_reach.toml",
         "talos_bar.toml",
         "talos_carry_box.toml",
@@ -433,6 +434,56 @@ fn mjcf_humanoid_example_verifies() {
     let sol = solve_example("mjcf_humanoid_reach.toml", &builtin_root());
     assert_verified("mjcf_humanoid_reach.toml", &sol);
     assert_eq!(sol.contacts.len(), 2);
+}
+
+#[test]
+fn mjcf_ball_joint_example_verifies_and_a_ball_past_its_limit_fails() {
+    let name = "mjcf_ball_humanoid_reach.toml";
+    let sol = solve_example(name, &builtin_root());
+    assert_verified(name, &sol);
+    let model = sol.spec.robots[0].model.clone();
+    assert_eq!(model.ball_count(), 4);
+    let r = &sol.robots[0];
+    assert_eq!(r.ball_joints.len(), 4);
+    // Each reported quaternion is the configuration's rotation, within its largest angle.
+    for (b, (n, q)) in r.ball_joints.iter().enumerate() {
+        assert_eq!(n, &model.ball_joints()[b].name);
+        let rq = postura_robot::spatial::quat_wxyz_to_matrix(*q);
+        assert!(
+            (rq - model.ball_rotation(&r.configuration, b)).norm() < 1e-12,
+            "{n}"
+        );
+        let angle = postura_robot::spatial::rotation_angle(&rq);
+        assert!(
+            angle <= model.ball_joints()[b].max_angle + 1e-8,
+            "{n}: {angle}"
+        );
+    }
+    // Both hands reach their targets: the tasks are not solved by the hinges alone.
+    let json = sol.to_json();
+    assert!(json["robots"][0]["ball_joints"]["left_shoulder"].is_array());
+    // The left shoulder turned 10° past its largest angle fails the joint-limit check.
+    let mut s = sol.clone();
+    let b = model.ball_index("left_shoulder").unwrap();
+    let over = model.ball_joints()[b].max_angle + 10f64.to_radians();
+    let rot = postura_robot::spatial::axis_angle(&Vector3::x(), over);
+    model.set_ball_rotation(&mut s.robots[0].configuration, b, &rot);
+    assert_fails(
+        "ball past its limit",
+        &s,
+        CheckKind::JointLimits,
+        "humanoid",
+    );
+    // Ball torques are checked too: with a hip's limits scaled down, the hip fails.
+    let weak = with_spec(&sol, |spec| {
+        spec.robots[0].torque_bounds = (0..3)
+            .map(|k| {
+                let j = model.nq() + 3 * model.ball_index("left_hip").unwrap() + k;
+                (j, -1.0, 1.0)
+            })
+            .collect();
+    });
+    assert_fails("weak hip", &weak, CheckKind::TorqueLimits, "humanoid");
 }
 
 #[test]

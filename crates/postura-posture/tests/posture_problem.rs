@@ -7,7 +7,13 @@ use postura_posture::{parse_scenario, ScenarioOptions, DEFAULT_SCENARIO};
 
 /// Checks the whole problem's Jacobian and gradient at a perturbed initial point.
 fn check_problem_derivatives(text: &str) {
-    let spec = parse_scenario(text, "test.toml", &ScenarioOptions::default()).unwrap();
+    check_problem_derivatives_in(text, "test.toml");
+}
+
+/// [`check_problem_derivatives`] for a scenario read from `file` (its robot paths are
+/// relative to it).
+fn check_problem_derivatives_in(text: &str, file: &str) {
+    let spec = parse_scenario(text, file, &ScenarioOptions::default()).unwrap();
     let mut pp = spec.build().unwrap();
     let problem = pp.problem_mut();
     let m = problem.manifold().clone();
@@ -74,6 +80,29 @@ fn check_problem_derivatives(text: &str) {
 #[test]
 fn default_problem_derivatives_match_finite_differences() {
     check_problem_derivatives(DEFAULT_SCENARIO);
+}
+
+#[test]
+fn ball_joint_problem_derivatives_match_finite_differences() {
+    // Ball joints as SO(3) variables: their columns in the statics and torque rows, the
+    // kinematic tasks, self-collision, the posture cost and the angle limits.
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
+    let path = format!("{examples}/mjcf_ball_humanoid_reach.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    check_problem_derivatives_in(&text, &path);
+    let spec = parse_scenario(&text, &path, &ScenarioOptions::default()).unwrap();
+    let pp = spec.build().unwrap();
+    let names: Vec<&str> = (0..pp.problem().constraint_rows())
+        .filter_map(|r| pp.problem().constraint_name_of_row(r))
+        .collect();
+    assert_eq!(names.iter().filter(|n| n.ends_with("hip limit")).count(), 2);
+    assert_eq!(
+        names
+            .iter()
+            .filter(|n| n.ends_with("shoulder limit"))
+            .count(),
+        2
+    );
 }
 
 #[test]
@@ -532,6 +561,50 @@ fn error_of(text: &str) -> String {
         Ok(_) => panic!("expected an error"),
         Err(e) => e.to_string(),
     }
+}
+
+#[test]
+fn ball_joint_start_errors_name_the_field() {
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
+    let file = format!("{examples}/ball.toml");
+    let base = "[[robot]]\nname = \"h\"\nurdf = \"robots/mjcf_ball_humanoid.xml\"\n";
+    let error = |extra: &str| match parse_scenario(
+        &format!("{base}{extra}"),
+        &file,
+        &ScenarioOptions::default(),
+    ) {
+        Ok(_) => panic!("expected an error for {extra}"),
+        Err(e) => e.to_string(),
+    };
+    let e = error("initial_joints = { left_hip = 0.3 }\n");
+    assert!(
+        e.contains("initial_joints.left_hip") && e.contains("initial_ball_joints"),
+        "{e}"
+    );
+    let e = error("initial_ball_joints = { left_knee = [1, 0, 0, 0] }\n");
+    assert!(
+        e.contains("initial_ball_joints.left_knee") && e.contains("no such ball joint"),
+        "{e}"
+    );
+    let e = error("initial_ball_joints = { left_hip = [0, 0, 0, 0] }\n");
+    assert!(
+        e.contains("initial_ball_joints.left_hip") && e.contains("zero"),
+        "{e}"
+    );
+    // 120° about x: beyond the hip's 100°.
+    let e = error("initial_ball_joints = { left_hip = [0.5, 0.8660254, 0, 0] }\n");
+    assert!(
+        e.contains("initial_ball_joints.left_hip") && e.contains("largest angle"),
+        "{e}"
+    );
+    // A valid start: the rotation reaches the problem's initial point.
+    let ok = format!("{base}initial_ball_joints = {{ left_hip = [0.9238795, 0.3826834, 0, 0] }}\n");
+    let spec = parse_scenario(&ok, &file, &ScenarioOptions::default()).unwrap();
+    let m = &spec.robots[0].model;
+    let r = m.ball_rotation(&spec.robots[0].initial, m.ball_index("left_hip").unwrap());
+    assert!(
+        (postura_robot::spatial::rotation_angle(&r) - std::f64::consts::FRAC_PI_4).abs() < 1e-6
+    );
 }
 
 #[test]

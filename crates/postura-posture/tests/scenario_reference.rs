@@ -181,8 +181,12 @@ fn tetrahedron_stl() -> Vec<u8> {
     out
 }
 
+/// The example MJCF humanoid with ball joints, for blocks naming an `.xml` robot.
+const BALL_HUMANOID_MJCF: &str = include_str!("../../../examples/robots/mjcf_ball_humanoid.xml");
+
 /// A scratch robots root holding, at the relative paths the blocks name, the built-in
-/// humanoid's URDF (`urdf`), its SRDF (`srdf`) and a small convex STL (`file`).
+/// humanoid's URDF (`urdf`; the example ball-joint humanoid's MJCF for an `.xml`), its
+/// SRDF (`srdf`) and a small convex STL (`file`).
 fn scratch_root(docs: &[toml::Table]) -> PathBuf {
     let root = std::env::temp_dir().join(format!("postura-scenario-ref-{}", std::process::id()));
     let write = |rel: &str, bytes: &[u8]| {
@@ -196,7 +200,11 @@ fn scratch_root(docs: &[toml::Table]) -> PathBuf {
             match section.as_str() {
                 "robot" => {
                     if let Some(u) = path("urdf").filter(|u| !u.starts_with("builtin:")) {
-                        write(&u, postura_robot::humanoid::urdf().as_bytes());
+                        if u.ends_with(".xml") {
+                            write(&u, BALL_HUMANOID_MJCF.as_bytes());
+                        } else {
+                            write(&u, postura_robot::humanoid::urdf().as_bytes());
+                        }
                     }
                     if let Some(s) = path("srdf") {
                         write(&s, postura_robot::humanoid::srdf().as_bytes());

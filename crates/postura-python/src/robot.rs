@@ -18,8 +18,10 @@ use std::sync::Arc;
 /// collision pairs), with a free-flying base unless `fixed_base=True`.
 ///
 /// Configurations `q` are Postura's vector for Python: `[x, y, z, qw, qx, qy, qz,
-/// joints...]` for a free-flying base (root link placement in the world, unit quaternion
-/// w, x, y, z; joints in `joint_names` order), the joints alone for a fixed base.
+/// joints..., balls...]` for a free-flying base (root link placement in the world, unit
+/// quaternion w, x, y, z; joints in `joint_names` order; then, for an MJCF model with
+/// ball joints, each one's rotation as a unit quaternion w, x, y, z in
+/// `ball_joint_names` order), without the first seven numbers for a fixed base.
 /// Wrenches are exerted on the robot, in world coordinates: dicts with `link`,
 /// `point_world`, `force_world` and optionally `torque_world` (a pure couple).
 #[pyclass(module = "postura", frozen)]
@@ -76,15 +78,20 @@ impl Robot {
     }
 
     fn n_python_q(&self) -> usize {
-        self.model.joints().len() + if self.model.is_free_flyer() { 7 } else { 0 }
+        let base = if self.model.is_free_flyer() { 7 } else { 0 };
+        base + self.model.joints().len() + 4 * self.model.ball_count()
     }
 
     /// The model's configuration (R^3 × SO(3) × R^n representation) from a Python `q`.
     fn repr_of(&self, q: &[f64]) -> PyResult<Vec<f64>> {
         let n = self.n_python_q();
         if q.len() != n {
+            let balls = match self.model.ball_count() {
+                0 => String::new(),
+                b => format!(" + 4 × {b} ball-joint quaternions"),
+            };
             return Err(error(format!(
-                "q: expected {n} numbers ({}{} joints), got {}",
+                "q: expected {n} numbers ({}{} joints{balls}), got {}",
                 if self.model.is_free_flyer() {
                     "7 for the base + "
                 } else {
@@ -103,13 +110,19 @@ impl Robot {
         } else {
             ([0.0; 3], [1.0, 0.0, 0.0, 0.0], q)
         };
+        let (joints, balls) = joints.split_at(m.nq());
         let named: Vec<(String, f64)> = m
             .joints()
             .iter()
             .zip(joints)
             .map(|(j, v)| (j.name.clone(), *v))
             .collect();
-        m.configuration_from_named(t, r, &named).map_err(error)
+        let mut x = m.configuration_from_named(t, r, &named).map_err(error)?;
+        for (b, w) in balls.chunks(4).enumerate() {
+            let rot = ball_rotation(w, &format!("q: ball joint '{}'", m.ball_joints()[b].name))?;
+            m.set_ball_rotation(&mut x, b, &rot);
+        }
+        Ok(x)
     }
 
     fn data_at(&self, q: &Bound<'_, PyAny>) -> PyResult<Data> {
@@ -148,6 +161,7 @@ impl Robot {
         joint_names: Option<Vec<String>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.repr_of(q)?;
+        self.no_ball_joints("to_pinocchio_q")?;
         let order = self.order(joint_names)?;
         let free = self.model.is_free_flyer();
         let joints = if free { &q[7..] } else { q };
@@ -229,6 +243,16 @@ impl Robot {
         self.model.joints().iter().map(|j| j.name.clone()).collect()
     }
     /// Links, in model order.
+    /// Ball-joint names (MJCF `type="ball"`), in the order of their quaternions in `q`
+    /// and of their three torques each in `static_torques`.
+    #[getter]
+    fn ball_joint_names(&self) -> Vec<String> {
+        self.model
+            .ball_joints()
+            .iter()
+            .map(|b| b.name.clone())
+            .collect()
+    }
     #[getter]
     fn link_names(&self) -> Vec<String> {
         self.model.links().iter().map(|l| l.name.clone()).collect()
@@ -274,15 +298,17 @@ impl Robot {
             .collect()
     }
 
-    /// A configuration `q` from a base placement and joint values by name (joints not
-    /// named take their neutral value: 0 clamped into the limits).
-    #[pyo3(signature = (translation=None, rotation_wxyz=None, joints=None))]
+    /// A configuration `q` from a base placement, joint values by name and ball-joint
+    /// quaternions (w, x, y, z) by name (joints not named take their neutral value: 0
+    /// clamped into the limits; ball joints the identity).
+    #[pyo3(signature = (translation=None, rotation_wxyz=None, joints=None, ball_joints=None))]
     fn configuration<'py>(
         &self,
         py: Python<'py>,
         translation: Option<&Bound<'py, PyAny>>,
         rotation_wxyz: Option<&Bound<'py, PyAny>>,
         joints: Option<&Bound<'py, PyDict>>,
+        ball_joints: Option<&Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let t = translation
             .map(|t| floats_n::<3>(t, "translation"))
@@ -304,10 +330,22 @@ impl Robot {
                 named.push((name, value));
             }
         }
-        let x = self
+        let mut x = self
             .model
             .configuration_from_named(t, r, &named)
             .map_err(error)?;
+        if let Some(d) = ball_joints {
+            for (k, v) in d.iter() {
+                let name: String = k
+                    .extract()
+                    .map_err(|_| error("ball_joints: keys must be ball-joint names"))?;
+                let field = format!("ball_joints['{name}']");
+                let w = floats_n::<4>(&v, &field)?;
+                let b = self.model.ball_index(&name).map_err(error)?;
+                let rot = ball_rotation(&w, &field)?;
+                self.model.set_ball_rotation(&mut x, b, &rot);
+            }
+        }
         Ok(PyArray1::from_vec(py, self.python_q_of(&x)))
     }
 
@@ -367,7 +405,8 @@ impl Robot {
 
     /// Static joint torques `g(q) − Jᵀ w` (paper Alg. 1) balancing gravity and the given
     /// external wrenches (exerted on the robot, world; see the class documentation), one
-    /// per joint in `joint_names` order. With `base=True`, returns `(torques, base)` where
+    /// per joint in `joint_names` order, then three per ball joint (about its child
+    /// frame's x, y, z axes). With `base=True`, returns `(torques, base)` where
     /// `base` is the residual base wrench (6; zero at static equilibrium, eq. 6).
     #[pyo3(signature = (q, wrenches=None, base=false))]
     fn static_torques<'py>(
@@ -425,6 +464,7 @@ impl Robot {
         joint_names: Option<Vec<String>>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let qp = floats(q_pinocchio, "q_pinocchio")?;
+        self.no_ball_joints("from_pinocchio_q")?;
         let order = self.order(joint_names)?;
         let free = self.model.is_free_flyer();
         let want = (if free { 7 } else { 0 })
@@ -577,21 +617,54 @@ impl Robot {
     }
 }
 
+/// The rotation of a (non-zero, finite) quaternion w, x, y, z; `field` names it in errors.
+fn ball_rotation(w: &[f64], field: &str) -> PyResult<nalgebra::Matrix3<f64>> {
+    let n2: f64 = w.iter().map(|a| a * a).sum();
+    if !n2.is_finite() || n2 <= 1e-18 {
+        return Err(error(format!(
+            "{field}: expected a non-zero quaternion (w, x, y, z), got {w:?}"
+        )));
+    }
+    Ok(postura_robot::spatial::quat_wxyz_to_matrix([
+        w[0], w[1], w[2], w[3],
+    ]))
+}
+
+/// The unit quaternion (w, x, y, z) of a rotation matrix.
+pub(crate) fn quaternion_wxyz(r: &nalgebra::Matrix3<f64>) -> [f64; 4] {
+    let uq = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(*r),
+    );
+    [uq.w, uq.i, uq.j, uq.k]
+}
+
 impl Robot {
     /// Python `q` of a model configuration (rotation matrix → quaternion w, x, y, z).
     fn python_q_of(&self, x: &[f64]) -> Vec<f64> {
         let m = &self.model;
         let mut q = Vec::with_capacity(self.n_python_q());
         if m.is_free_flyer() {
-            let r = nalgebra::Matrix3::from_column_slice(&x[3..12]);
-            let uq = nalgebra::UnitQuaternion::from_rotation_matrix(
-                &nalgebra::Rotation3::from_matrix_unchecked(r),
-            );
             q.extend_from_slice(&x[..3]);
-            q.extend_from_slice(&[uq.w, uq.i, uq.j, uq.k]);
+            q.extend(quaternion_wxyz(&nalgebra::Matrix3::from_column_slice(
+                &x[3..12],
+            )));
         }
-        q.extend_from_slice(&x[m.base_repr()..]);
+        q.extend_from_slice(&x[m.base_repr()..m.base_repr() + m.nq()]);
+        for b in 0..m.ball_count() {
+            q.extend(quaternion_wxyz(&m.ball_rotation(x, b)));
+        }
         q
+    }
+
+    /// Pinocchio's vectors come from a URDF, which has no ball joint.
+    fn no_ball_joints(&self, what: &str) -> PyResult<()> {
+        match self.model.ball_joints().first() {
+            None => Ok(()),
+            Some(b) => Err(error(format!(
+                "{what}: the robot has ball joints (`{}`, ...), which a URDF (and so Pinocchio's vector for it) does not describe",
+                b.name
+            ))),
+        }
     }
 
     /// An external wrench from a dict (`wrenches[i]` in errors).

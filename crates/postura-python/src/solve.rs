@@ -32,10 +32,11 @@ fn solve_spec(spec: PostureSpec) -> Result<PostureSolution, String> {
 /// of `postura solve --out`. The fields of the first robot are at the top (`base`,
 /// `joints`, `q`); every robot is in `robots`.
 ///
-/// `q` is Postura's configuration vector for Python: `[x, y, z, qw, qx, qy, qz, joints...]`
-/// for a free-flying base (quaternion w, x, y, z as in every Postura file; joints in the
-/// model's order, `joint_names`), the joints alone for a fixed base. `Robot.to_pinocchio_q`
-/// turns it into Pinocchio's vector.
+/// `q` is Postura's configuration vector for Python: `[x, y, z, qw, qx, qy, qz, joints...,
+/// balls...]` for a free-flying base (quaternion w, x, y, z as in every Postura file;
+/// joints in the model's order, `joint_names`; then a quaternion per ball joint of an MJCF
+/// model), without the base for a fixed base. `Robot.to_pinocchio_q` turns it into
+/// Pinocchio's vector (URDF robots, which have no ball joints).
 #[pyclass(module = "postura", frozen)]
 pub struct Solution {
     sol: PostureSolution,
@@ -49,6 +50,9 @@ fn python_q(r: &RobotPosture) -> Vec<f64> {
         q.extend_from_slice(&r.rotation_wxyz);
     }
     q.extend(r.joints.iter().map(|(_, v)| *v));
+    for (_, w) in &r.ball_joints {
+        q.extend_from_slice(w);
+    }
     q
 }
 
@@ -59,6 +63,11 @@ fn robot_dict<'py>(py: Python<'py>, r: &RobotPosture) -> PyResult<Bound<'py, PyD
     d.set_item("fixed_base", r.fixed_base)?;
     d.set_item("base", base_dict(py, r)?)?;
     d.set_item("joints", joints_dict(py, r)?)?;
+    let balls = PyDict::new(py);
+    for (n, w) in &r.ball_joints {
+        balls.set_item(n, PyArray1::from_slice(py, w))?;
+    }
+    d.set_item("ball_joints", balls)?;
     d.set_item("q", PyArray1::from_vec(py, python_q(r)))?;
     Ok(d)
 }
@@ -182,7 +191,8 @@ impl Solution {
     fn q<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         Ok(PyArray1::from_vec(py, python_q(self.first()?)))
     }
-    /// Every robot: dicts with `name`, `urdf`, `fixed_base`, `base`, `joints`, `q`.
+    /// Every robot: dicts with `name`, `urdf`, `fixed_base`, `base`, `joints`,
+    /// `ball_joints` (name → quaternion w, x, y, z), `q`.
     #[getter]
     fn robots<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let l = PyList::empty(py);

@@ -400,9 +400,25 @@ fn robot(
             joints.push((k.clone(), num(v, &format!("{joints_at}.{k}"))?));
         }
     }
-    let x = model
+    let mut x = model
         .configuration_from_named([t.x, t.y, t.z], q, &joints)
         .map_err(err)?;
+    if let Some(bs) = r.get("ball_joints") {
+        let balls_at = format!("{at}.ball_joints");
+        let bs = bs
+            .as_object()
+            .ok_or_else(|| field(&balls_at, "expected an object"))?;
+        for (k, v) in bs {
+            let at_k = format!("{balls_at}.{k}");
+            let q = quat(v, &at_k)?;
+            let n2: f64 = q.iter().map(|a| a * a).sum();
+            if n2.is_nan() || n2 <= 1e-18 {
+                return Err(field(&at_k, "zero or non-finite quaternion"));
+            }
+            let b = model.ball_index(k).map_err(err)?;
+            model.set_ball_rotation(&mut x, b, &postura_robot::spatial::quat_wxyz_to_matrix(q));
+        }
+    }
     let mut data = Data::new(&model);
     model.forward_kinematics(&mut data, &x).map_err(err)?;
     let com = model.center_of_mass(&mut data).map_err(err)?;

@@ -57,7 +57,20 @@ pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
     }
 }
 
-/// Rotation matrix of a quaternion given as (w, x, y, z); normalised first.
+/// The rotation angle of `a` (a rotation matrix), in [0, π], accurate near 0 and near π.
+pub fn rotation_angle(a: &Matrix3<f64>) -> f64 {
+    let s = 0.5
+        * Vector3::new(
+            a[(2, 1)] - a[(1, 2)],
+            a[(0, 2)] - a[(2, 0)],
+            a[(1, 0)] - a[(0, 1)],
+        )
+        .norm();
+    let c = 0.5 * (a.trace() - 1.0);
+    s.atan2(c)
+}
+
+/// Rotation matrix of a quaternion (w, x, y, z), normalized first.
 pub fn quat_wxyz_to_matrix(q: [f64; 4]) -> Matrix3<f64> {
     let uq = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
     uq.to_rotation_matrix().into_inner()

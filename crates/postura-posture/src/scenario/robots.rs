@@ -283,6 +283,13 @@ fn initial_configuration(
                     }
                     initial[off + j] = *val
                 }
+                Err(_) if model.ball_index(name).is_ok() => {
+                    return ctx.err(
+                        js.span().start,
+                        format!("{f}.initial_joints.{name}"),
+                        "a ball joint: give its rotation in initial_ball_joints (w, x, y, z)",
+                    )
+                }
                 Err(_) => {
                     return ctx.err(
                         js.span().start,
@@ -291,6 +298,27 @@ fn initial_configuration(
                     )
                 }
             }
+        }
+    }
+    if let Some(bs) = &r.initial_ball_joints {
+        for (name, q) in bs.get_ref() {
+            let field = format!("{f}.initial_ball_joints.{name}");
+            let Ok(b) = model.ball_index(name) else {
+                return ctx.err(bs.span().start, field, "no such ball joint in the robot");
+            };
+            let Some(rot) = quat(*q) else {
+                return ctx.err(bs.span().start, field, "zero or non-finite quaternion");
+            };
+            let angle = postura_robot::spatial::rotation_angle(&rot);
+            let max = model.ball_joints()[b].max_angle;
+            if angle > max {
+                return ctx.err(
+                    bs.span().start,
+                    field,
+                    format!("turns by {angle} rad, beyond the joint's largest angle {max}"),
+                );
+            }
+            model.set_ball_rotation(&mut initial, b, &rot);
         }
     }
     Ok(initial)

@@ -73,6 +73,7 @@ pub(super) struct RobotToml {
     pub(super) initial_posture: Option<Spanned<String>>,
     pub(super) initial_base: Option<BaseToml>,
     pub(super) initial_joints: Option<Spanned<BTreeMap<String, f64>>>,
+    pub(super) initial_ball_joints: Option<Spanned<BTreeMap<String, [f64; 4]>>>,
     #[serde(default = "yes")]
     pub(super) torque_limits: bool,
     pub(super) self_collision: Option<f64>,

@@ -273,6 +273,20 @@ fn apply_start(spec: &mut PostureSpec, st: &Value, f: &str) -> Result<(), FieldE
             r.initial[off + j] = num(v, &fj)?;
         }
     }
+    if let Some(bs) = o.get("ball_joints") {
+        for (name, v) in object(bs, &format!("{f}.ball_joints"))? {
+            let fb = format!("{f}.ball_joints.{name}");
+            let b = r.model.ball_index(name).map_err(|_| {
+                (
+                    fb.clone(),
+                    format!("no ball joint '{name}' in robot '{}'", r.name),
+                )
+            })?;
+            let m = rotation(v, &fb)?;
+            let model = r.model.clone();
+            model.set_ball_rotation(&mut r.initial, b, &m);
+        }
+    }
     Ok(())
 }
 

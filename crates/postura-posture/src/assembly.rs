@@ -510,7 +510,8 @@ impl<'s> Assembly<'s> {
         if rs.torque_limits {
             let base = if eq && !on_graph { 6 } else { 0 };
             for (j, e) in rs.model.torque_limits().iter().enumerate() {
-                let e = if *e > 0.0 { *e } else { f64::INFINITY };
+                // An effort of 0 is a passive joint (MJCF without actuator): τ = 0.
+                let e = e.max(0.0);
                 lo[base + j] = -e / unit;
                 hi[base + j] = e / unit;
             }

@@ -914,18 +914,19 @@ fn torque_limits(
             format!("ball joint '{}' ({axis})", model.ball_joints()[k / 3].name)
         }
     };
-    // Worst by the excess over each joint's own tolerance; effort ≤ 0 means no limit.
+    // Worst by the excess over each joint's own tolerance; an infinite effort is no
+    // limit, a zero one a passive joint (MJCF: no actuator), which holds no torque.
     let mut best: Option<(f64, f64, f64, String)> = None;
     for (j, &effort) in efforts.iter().enumerate() {
         let bound = rs.torque_bounds.iter().find(|x| x.0 == j);
-        if effort <= 0.0 && bound.is_none() {
+        if effort == f64::INFINITY && bound.is_none() {
             continue;
         }
         let (lo, hi) = bound.map_or((-effort, effort), |x| (x.1, x.2));
         let t = tau[b + j];
         let excess = (lo - t).max(t - hi);
         // Relative to the effort limit, or to the bounds' size where the URDF has none.
-        let size = if effort > 0.0 {
+        let size = if effort > 0.0 && effort.is_finite() {
             effort
         } else {
             lo.abs().max(hi.abs()).max(1.0)

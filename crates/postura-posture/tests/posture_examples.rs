@@ -487,6 +487,47 @@ fn mjcf_ball_joint_example_verifies_and_a_ball_past_its_limit_fails() {
 }
 
 #[test]
+fn a_passive_mjcf_joint_holds_no_torque() {
+    // The MJCF example without the left elbow's motor: that joint is passive, so the
+    // solution must hang the forearm where gravity needs no elbow torque.
+    let dir = std::env::temp_dir().join(format!("postura-passive-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    let xml = std::fs::read_to_string(examples_dir().join("robots/mjcf_humanoid.xml")).unwrap();
+    let motor = r#"    <motor name="left_elbow" joint="left_elbow" gear="40"/>
+"#;
+    assert!(xml.contains(motor));
+    std::fs::write(dir.join("robots/mjcf_humanoid.xml"), xml.replace(motor, "")).unwrap();
+    let scenario =
+        std::fs::read_to_string(examples_dir().join("mjcf_humanoid_reach.toml")).unwrap();
+    std::fs::write(dir.join("passive.toml"), scenario).unwrap();
+    let spec = load_scenario(&dir.join("passive.toml"), &ScenarioOptions::default()).unwrap();
+    let model = spec.robots[0].model.clone();
+    let elbow = model.joint_index("left_elbow").unwrap();
+    assert_eq!(model.joints()[elbow].effort, 0.0);
+    assert!(model.warnings().iter().any(|w| w.contains("left_elbow")));
+    let sol = spec.build().unwrap().solve();
+    assert_verified("passive elbow", &sol);
+    // Inverse statics recomputed at the solution: the elbow carries (almost) nothing.
+    let mut data = postura_robot::Data::new(&model);
+    model
+        .forward_kinematics(&mut data, &sol.robots[0].configuration)
+        .unwrap();
+    let tau = model.static_torques(&mut data, &[]).unwrap();
+    let t = tau[model.joint_tangent_index(elbow)];
+    assert!(t.abs() < 1e-5, "left elbow torque {t} N·m");
+    // The same posture with the elbow bent 0.3 rad more fails the torque check.
+    let mut s = sol.clone();
+    s.robots[0].configuration[model.joint_repr_index(elbow)] -= 0.3;
+    assert_fails(
+        "bent passive elbow",
+        &s,
+        CheckKind::TorqueLimits,
+        "humanoid",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn infeasible_example_fails_with_a_clear_status() {
     let root = builtin_root();
     let sol = solve_example("infeasible_two_walls.toml", &root);

@@ -10,7 +10,7 @@ line's generator, so the starts (and hence some outcomes) differ from
 `solve_many` call (which parses every edited scenario, robot loading included).
 
     python benchmarks/python/batch_solve_many.py --n 200 --threads 2
-    python benchmarks/python/batch_solve_many.py --max-restoration-iterations 50 --no-retry
+    python benchmarks/python/batch_solve_many.py --max-restoration-iterations 50 --restoration-stall 10 --no-retry
 """
 
 import argparse
@@ -38,6 +38,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--max-restoration-iterations", type=int,
                     help="restoration budget of every attempt (as `postura solve --max-restoration-iterations`)")
+    ap.add_argument("--restoration-stall", type=int,
+                    help="restoration stall window of every attempt (as `postura solve --restoration-stall`)")
     ap.add_argument("--no-retry", action="store_true", help="no fallback attempt (as `postura solve --no-retry`)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
@@ -70,6 +72,8 @@ def main():
         solver = {}
         if args.max_restoration_iterations is not None:
             solver["max_restoration_iterations"] = args.max_restoration_iterations
+        if args.restoration_stall is not None:
+            solver["restoration_stall_window"] = args.restoration_stall
         if args.no_retry:
             solver["fallback"] = []
         if solver:

@@ -67,6 +67,14 @@ pub struct SqpSettings {
     pub max_iterations: usize,
     /// Maximum number of iterations in one restoration phase, default 200.
     pub max_restoration_iterations: usize,
+    /// A restoration phase that crawls stops as failed (`restoration_failure`): when φ has
+    /// decreased by less than [`SqpSettings::restoration_stall_decrease`] of itself over
+    /// the last this many restoration iterations with the same relaxed rows. 0 (the
+    /// default) never stops a phase this way.
+    pub restoration_stall_window: usize,
+    /// The fraction of φ that a restoration phase must gain over
+    /// [`SqpSettings::restoration_stall_window`] iterations, default 0.1.
+    pub restoration_stall_decrease: f64,
     /// τ_P of the KKT test (16): τ_x = τ_P (1 + ‖x‖∞). Default 1e-8.
     pub primal_tolerance: f64,
     /// τ_D of the KKT test (16): τ_λ = τ_D (1 + ‖λ‖∞). Default 1e-6.
@@ -184,6 +192,8 @@ impl Default for SqpSettings {
         Self {
             max_iterations: 500,
             max_restoration_iterations: 200,
+            restoration_stall_window: 0,
+            restoration_stall_decrease: 0.1,
             primal_tolerance: 1e-8,
             dual_tolerance: 1e-6,
             rho_initial: 1.0,

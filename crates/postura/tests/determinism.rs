@@ -144,4 +144,13 @@ fn restoration_budget_and_no_retry_override_the_scenario() {
         "{}",
         short["iterations"]
     );
+    // The stall rule stops each crawling restoration phase early, with the same status.
+    let stall = solve_json(&ex, &["--restoration-stall", "10", "--no-retry"]);
+    assert_eq!(stall["status"], "restoration_failure");
+    assert!(
+        stall["iterations"].as_u64() < once["iterations"].as_u64(),
+        "{} vs {}",
+        stall["iterations"],
+        once["iterations"]
+    );
 }

@@ -55,6 +55,9 @@ fn solver_settings(
     if let Some(v) = s.max_restoration_iterations {
         out.max_restoration_iterations = v;
     }
+    if let Some(v) = s.restoration_stall_window {
+        out.restoration_stall_window = v;
+    }
     positive_overrides(ctx, s, &mut out, section)?;
     if let Some(b) = s.soc_in_main_phase {
         out.soc_in_main_phase = b;
@@ -129,6 +132,11 @@ fn positive_overrides(
             &mut out.qp.elastic_regularization,
         ),
         ("mu_min", s.mu_min, &mut out.mu_min),
+        (
+            "restoration_stall_decrease",
+            s.restoration_stall_decrease,
+            &mut out.restoration_stall_decrease,
+        ),
         (
             "restoration_mu_min",
             s.restoration_mu_min,

@@ -29,6 +29,8 @@ pub(super) struct FileToml {
 pub(super) struct SolverToml {
     pub(super) max_iterations: Option<usize>,
     pub(super) max_restoration_iterations: Option<usize>,
+    pub(super) restoration_stall_window: Option<usize>,
+    pub(super) restoration_stall_decrease: Option<f64>,
     pub(super) primal_tolerance: Option<f64>,
     pub(super) dual_tolerance: Option<f64>,
     pub(super) rho_initial: Option<f64>,

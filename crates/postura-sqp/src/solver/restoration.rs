@@ -29,6 +29,34 @@ struct RestorationPhase {
     hess: QuasiNewton,
     filter: Filter,
     count: usize,
+    stall: StallTest,
+}
+
+/// The stall test of a restoration phase ([`crate::SqpSettings::restoration_stall_window`]):
+/// φ at each iteration since the relaxed rows last changed.
+#[derive(Debug, Default)]
+struct StallTest {
+    progress: Vec<f64>,
+    sets: RestorationSets,
+}
+
+impl StallTest {
+    /// Records φ at an iteration with relaxed rows `sets`; true when φ gained less than
+    /// `decrease` of itself over the last `window` iterations with these sets (never when
+    /// `window` is 0).
+    fn stalls(&mut self, sets: &RestorationSets, phi: f64, window: usize, decrease: f64) -> bool {
+        if &self.sets != sets {
+            self.progress.clear();
+            self.sets = sets.clone();
+        }
+        self.progress.push(phi);
+        let n = self.progress.len();
+        if window == 0 || n <= window {
+            return false;
+        }
+        let before = self.progress[n - 1 - window];
+        before - phi < decrease * before.abs().max(f64::MIN_POSITIVE)
+    }
 }
 
 /// What to do after the restoration QP.
@@ -61,6 +89,7 @@ impl SqpSolver {
             hess,
             filter: Filter::new(self.settings.filter_margin, f64::INFINITY),
             count: 0,
+            stall: StallTest::default(),
         };
         self.ws.lambda_rest.fill(0.0);
         self.ws.active_rest = None;
@@ -78,6 +107,13 @@ impl SqpSolver {
             // φ and the violation of the kept rows at x.
             self.restoration_gradient(problem, &ph.sets, false);
             let current = restoration_pair(&self.ws.c, problem, &ph.sets);
+            let (window, decrease) = (
+                self.settings.restoration_stall_window,
+                self.settings.restoration_stall_decrease,
+            );
+            if ph.stall.stalls(&ph.sets, current.0, window, decrease) {
+                return Err(Status::RestorationFailure);
+            }
             if let QpNext::Restart = self.restoration_qp(problem, st, &mut ph, current)? {
                 continue;
             }
@@ -398,4 +434,43 @@ fn merge_sets(a: &RestorationSets, b: &RestorationSets) -> RestorationSets {
     lower.sort_unstable();
     upper.sort_unstable();
     RestorationSets { lower, upper }
+}
+
+#[cfg(test)]
+mod stall_tests {
+    use super::{RestorationSets, StallTest};
+
+    #[test]
+    fn a_phase_stalls_when_phi_gains_too_little_over_the_window() {
+        let sets = RestorationSets {
+            lower: vec![1],
+            upper: vec![],
+        };
+        // φ halves at every iteration: never a stall.
+        let mut t = StallTest::default();
+        assert!((0..30).all(|k| !t.stalls(&sets, 0.5f64.powi(k), 5, 0.1)));
+        // φ gains 1% per iteration: 5 iterations gain 4.9% < 10%, a stall at the 6th.
+        let mut t = StallTest::default();
+        let stalls: Vec<bool> = (0..8)
+            .map(|k| t.stalls(&sets, 0.99f64.powi(k), 5, 0.1))
+            .collect();
+        assert_eq!(
+            stalls,
+            [false, false, false, false, false, true, true, true]
+        );
+        // Window 0: never.
+        let mut t = StallTest::default();
+        assert!((0..30).all(|_| !t.stalls(&sets, 1.0, 0, 0.1)));
+        // New relaxed rows start the window over.
+        let mut t = StallTest::default();
+        for _ in 0..5 {
+            assert!(!t.stalls(&sets, 1.0, 5, 0.1));
+        }
+        let other = RestorationSets {
+            lower: vec![1, 2],
+            upper: vec![],
+        };
+        assert!((0..5).all(|_| !t.stalls(&other, 1.0, 5, 0.1)));
+        assert!(t.stalls(&other, 1.0, 5, 0.1));
+    }
 }

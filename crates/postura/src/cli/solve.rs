@@ -46,6 +46,10 @@ pub struct SolveArgs {
     /// fail stop early (the batch benchmark's fast settings use 50).
     #[arg(long)]
     pub max_restoration_iterations: Option<usize>,
+    /// Stop a restoration phase as failed when its violation φ gained less than 10% over
+    /// this many iterations (overrides the scenario's `restoration_stall_window`; 0: never).
+    #[arg(long)]
+    pub restoration_stall: Option<usize>,
     /// Solve once: no retry with the fallback settings after a failure (the scenario's
     /// `[[solver.fallback]]`, by default one wide-trust-region retry).
     #[arg(long)]
@@ -103,6 +107,11 @@ fn apply_overrides(args: &SolveArgs, spec: &mut PostureSpec) -> Result<(), Strin
     if let Some(n) = args.max_restoration_iterations {
         for s in spec.settings.attempts_mut() {
             s.max_restoration_iterations = n;
+        }
+    }
+    if let Some(n) = args.restoration_stall {
+        for s in spec.settings.attempts_mut() {
+            s.restoration_stall_window = n;
         }
     }
     if args.no_retry {

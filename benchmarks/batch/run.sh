@@ -3,7 +3,7 @@
 # problems with JOBS (default 2) threads, release build. Usage:
 #   bash benchmarks/batch/run.sh            # N=1000 JOBS=2
 #   N=200 JOBS=1 bash benchmarks/batch/run.sh
-#   bash benchmarks/batch/run.sh --max-restoration-iterations 50 --no-retry   # fast settings
+#   bash benchmarks/batch/run.sh --max-restoration-iterations 50 --restoration-stall 10 --no-retry   # fast settings
 # Arguments are passed to `postura solve --batch` (settings overrides).
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"

@@ -62,6 +62,14 @@ pub const OPTION_HELP: &[(&str, &str)] = &[
         "maximum iterations of one restoration phase (default 200)",
     ),
     (
+        "restoration_stall",
+        "stop a restoration phase whose violation gains < 10% over N iterations (default 0: never)",
+    ),
+    (
+        "saddle_probes",
+        "probes of a stationary point of the violation per restoration phase (default 2)",
+    ),
+    (
         "tol",
         "primal tolerance tau_P of the KKT test (default 1e-8)",
     ),
@@ -172,6 +180,8 @@ impl NlOptions {
         match key {
             "max_iter" | "maxit" => s.max_iterations = int()?,
             "max_restoration_iter" => s.max_restoration_iterations = int()?,
+            "restoration_stall" => s.restoration_stall_window = int()?,
+            "saddle_probes" => s.restoration_saddle_probes = int()?,
             "tol" => s.primal_tolerance = real()?,
             "dual_tol" => s.dual_tolerance = real()?,
             "hessian" => s.hessian_update = update()?,

@@ -11,10 +11,7 @@ fn fixtures() -> PathBuf {
 
 /// Problems the solver does not solve yet, with the reason (reported to the solver's
 /// owner). The test fails if one of them starts passing, so that it leaves this list.
-const KNOWN_SOLVER_ISSUES: &[(&str, &str)] = &[(
-    "hs061",
-    "restoration from x0 = 0 stalls: x2 = x3 = 0 is a stationary point of the violation",
-)];
+const KNOWN_SOLVER_ISSUES: &[(&str, &str)] = &[];
 
 struct Case {
     name: String,

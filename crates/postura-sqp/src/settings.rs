@@ -72,6 +72,12 @@ pub struct SqpSettings {
     /// the last this many restoration iterations with the same relaxed rows. 0 (the
     /// default) never stops a phase this way.
     pub restoration_stall_window: usize,
+    /// How many times one restoration phase probes a stationary point of φ before it
+    /// fails: ±0.1 typical step along every tangent coordinate, the best probe that lowers
+    /// φ and passes the restoration filter becomes the step (a saddle of the violation,
+    /// where the gradient vanishes but a direction of negative curvature lowers φ, which
+    /// a quasi-Newton model cannot see). Default 2; 0 never probes.
+    pub restoration_saddle_probes: usize,
     /// The fraction of φ that a restoration phase must gain over
     /// [`SqpSettings::restoration_stall_window`] iterations, default 0.1.
     pub restoration_stall_decrease: f64,
@@ -193,6 +199,7 @@ impl Default for SqpSettings {
             max_iterations: 500,
             max_restoration_iterations: 200,
             restoration_stall_window: 0,
+            restoration_saddle_probes: 2,
             restoration_stall_decrease: 0.1,
             primal_tolerance: 1e-8,
             dual_tolerance: 1e-6,

@@ -30,6 +30,8 @@ struct RestorationPhase {
     filter: Filter,
     count: usize,
     stall: StallTest,
+    /// Saddle probes made in this phase.
+    probes: usize,
 }
 
 /// The stall test of a restoration phase ([`crate::SqpSettings::restoration_stall_window`]):
@@ -90,6 +92,7 @@ impl SqpSolver {
             filter: Filter::new(self.settings.filter_margin, f64::INFINITY),
             count: 0,
             stall: StallTest::default(),
+            probes: 0,
         };
         self.ws.lambda_rest.fill(0.0);
         self.ws.active_rest = None;
@@ -118,8 +121,8 @@ impl SqpSolver {
                 continue;
             }
             self.restoration_multipliers();
-            let step = inf_norm(&self.ws.z);
-            let predicted = self.predicted_reduction();
+            let mut step = inf_norm(&self.ws.z);
+            let mut predicted = self.predicted_reduction();
             let tau_x = self.settings.primal_tolerance * (1.0 + inf_norm(&self.ws.x));
             // φ cannot decrease any more while the kept rows hold: the kept rows are met to
             // τ_x and the QP's model predicts no decrease. When they hold exactly, z = 0 is
@@ -131,16 +134,25 @@ impl SqpSolver {
             // when the radius does not bind: a step cut by the radius is short (and its
             // decrease small) because the radius is, and a larger one would decrease φ more.
             if (step <= tau_x || stalled) && !self.radius_binds(st.rho, QpKind::Restoration) {
-                // A stationary point of the violation with the QP still infeasible.
-                st.record(
-                    Phase::Restoration,
-                    current,
-                    step,
-                    f64::NAN,
-                    QpStatus::Optimal,
-                    false,
-                );
-                return Err(Status::RestorationFailure);
+                // A stationary point of the violation with the QP still infeasible; unless
+                // a probe finds that φ falls away from it (a saddle), the phase fails.
+                match self.probe_saddle(problem, st, &mut ph, current) {
+                    Some(decrease) => {
+                        predicted = decrease;
+                        step = inf_norm(&self.ws.z);
+                    }
+                    None => {
+                        st.record(
+                            Phase::Restoration,
+                            current,
+                            step,
+                            f64::NAN,
+                            QpStatus::Optimal,
+                            false,
+                        );
+                        return Err(Status::RestorationFailure);
+                    }
+                }
             }
             let hit_tr = self.step_hits_trust_region(st.rho, QpKind::Restoration);
             let (accepted, used_soc) =
@@ -290,6 +302,51 @@ impl SqpSolver {
             }
             None => Ok((false, false)),
         }
+    }
+
+    /// Probes a stationary point of φ ([`crate::SqpSettings::restoration_saddle_probes`]):
+    /// x ± 0.1 typical step along each tangent coordinate. Leaves the best probe that
+    /// lowers φ and passes the restoration filter in `ws.z` and returns its decrease
+    /// of φ; None when no probe does, or the phase has used its probes.
+    fn probe_saddle(
+        &mut self,
+        problem: &mut Problem,
+        st: &mut IterationState,
+        ph: &mut RestorationPhase,
+        current: (f64, f64),
+    ) -> Option<f64> {
+        if ph.probes >= self.settings.restoration_saddle_probes {
+            return None;
+        }
+        ph.probes += 1;
+        let n = self.ws.n;
+        let floor = 1e-10 * (1.0 + current.0.abs());
+        let mut best: Option<(usize, f64, f64)> = None;
+        for j in 0..n {
+            for sign in [1.0, -1.0] {
+                let d = sign * 0.1 * self.ws.typical[j];
+                self.ws.z.fill(0.0);
+                self.ws.z[j] = d;
+                if self
+                    .evaluate_trial(problem, false, &mut st.stats, false)
+                    .is_none()
+                {
+                    continue;
+                }
+                let trial = restoration_pair(&self.ws.c_trial, problem, &ph.sets);
+                let gain = current.0 - trial.0;
+                if gain > floor
+                    && ph.filter.accepts_with(trial.0, trial.1, current)
+                    && best.is_none_or(|b| gain > b.2)
+                {
+                    best = Some((j, d, gain));
+                }
+            }
+        }
+        self.ws.z.fill(0.0);
+        let (j, d, gain) = best?;
+        self.ws.z[j] = d;
+        Some(gain)
     }
 
     /// After an accepted restoration step: the main phase's f and v at the new x, and the

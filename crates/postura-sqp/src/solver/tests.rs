@@ -452,3 +452,45 @@ fn individual_restoration_hessian_counts_phi_once() {
         );
     }
 }
+
+/// Hock–Schittkowski 61 from x0 = 0: restoration reaches x₂ = x₃ = 0, a stationary point
+/// of the violation that is a saddle. Without probes it is reported as a restoration
+/// failure; the probes find that φ falls away from it and the solve converges to a
+/// feasible KKT point (through the `.nl` interface, the published optimum: see the
+/// Hock–Schittkowski suite).
+#[test]
+fn restoration_probes_leave_a_saddle_of_the_violation() {
+    let build = || {
+        let mut b = ProblemBuilder::new();
+        let x = b.add_variable("x", make::real(3), &[0.0; 3]).unwrap();
+        let diag = |d: [f64; 3]| {
+            (0..3)
+                .map(|i| (0..3).map(|k| if i == k { d[i] } else { 0.0 }).collect())
+                .collect::<Vec<Vec<f64>>>()
+        };
+        let cost = quad("cost", diag([8.0, 4.0, 4.0]), vec![-33.0, 16.0, -24.0]);
+        b.add_cost(cost, &[x]).unwrap();
+        // 3 x1 − 2 x2² = 7 and 4 x1 − x3² = 11.
+        let c1 = quad("c1", diag([0.0, -4.0, 0.0]), vec![3.0, 0.0, 0.0]);
+        b.add_constraint(c1, &[x], &[7.0], &[7.0]).unwrap();
+        let c2 = quad("c2", diag([0.0, 0.0, -2.0]), vec![4.0, 0.0, 0.0]);
+        b.add_constraint(c2, &[x], &[11.0], &[11.0]).unwrap();
+        b.build().unwrap()
+    };
+    let without = SqpSettings {
+        restoration_saddle_probes: 0,
+        ..SqpSettings::default()
+    };
+    let r = SqpSolver::new(without).solve(&mut build());
+    assert_eq!(r.status, Status::RestorationFailure);
+    assert!(r.x[1].abs() < 1e-12 && r.x[2].abs() < 1e-12, "{:?}", r.x);
+    let r = SqpSolver::new(SqpSettings::default()).solve(&mut build());
+    assert!(r.status.is_converged(), "{:?}", r.status);
+    let x = &r.x;
+    assert!((3.0 * x[0] - 2.0 * x[1] * x[1] - 7.0).abs() < 1e-7, "{x:?}");
+    assert!((4.0 * x[0] - x[2] * x[2] - 11.0).abs() < 1e-7, "{x:?}");
+    assert!(
+        x[1].abs() > 0.1 || x[2].abs() > 0.1,
+        "left the saddle: {x:?}"
+    );
+}

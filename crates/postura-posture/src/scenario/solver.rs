@@ -58,6 +58,9 @@ fn solver_settings(
     if let Some(v) = s.restoration_stall_window {
         out.restoration_stall_window = v;
     }
+    if let Some(v) = s.restoration_saddle_probes {
+        out.restoration_saddle_probes = v;
+    }
     positive_overrides(ctx, s, &mut out, section)?;
     if let Some(b) = s.soc_in_main_phase {
         out.soc_in_main_phase = b;

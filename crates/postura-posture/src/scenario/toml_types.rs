@@ -30,6 +30,7 @@ pub(super) struct SolverToml {
     pub(super) max_iterations: Option<usize>,
     pub(super) max_restoration_iterations: Option<usize>,
     pub(super) restoration_stall_window: Option<usize>,
+    pub(super) restoration_saddle_probes: Option<usize>,
     pub(super) restoration_stall_decrease: Option<f64>,
     pub(super) primal_tolerance: Option<f64>,
     pub(super) dual_tolerance: Option<f64>,

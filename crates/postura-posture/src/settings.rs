@@ -84,6 +84,11 @@ impl PostureSettings {
             resume_restoration: true,
             cautious_growth: true,
             mu_min: Self::MU_MIN,
+            // The posture benchmark's restoration stalls are minima of the violation, not
+            // saddles: probing them rescued 1 of 1 200 G1 problems (4 contacts, n = 1.0,
+            // seeds 1–12) and none on Talos, and cost 22% of the time on the G1 seed
+            // with the most stalls (docs/benchmarks.md, AMPL `.nl` interface).
+            restoration_saddle_probes: 0,
             ..SqpSettings::default()
         };
         s.qp.elastic_regularization = 0.1;

@@ -459,7 +459,7 @@ fn mjcf_ball_joint_example_verifies_and_a_ball_past_its_limit_fails() {
             "{n}: {angle}"
         );
     }
-    // Both hands reach their targets: the tasks are not solved by the hinges alone.
+    // The result JSON names each ball joint's quaternion.
     let json = sol.to_json();
     assert!(json["robots"][0]["ball_joints"]["left_shoulder"].is_array());
     // The left shoulder turned 10° past its largest angle fails the joint-limit check.

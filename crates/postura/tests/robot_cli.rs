@@ -17,6 +17,17 @@ fn postura(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// `postura robot statics ROBOT --posture POSTURE`.
+fn statics(robot: &Path, posture: &Path) -> std::process::Output {
+    postura(&[
+        "robot",
+        "statics",
+        robot.to_str().unwrap(),
+        "--posture",
+        posture.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn robot_info_lists_the_ball_joints() {
     let xml = balls_xml();
@@ -46,13 +57,7 @@ fn robot_statics_reads_ball_quaternions_and_reports_their_torques() {
     );
     std::fs::write(&posture, text).unwrap();
     let xml = balls_xml();
-    let o = postura(&[
-        "robot",
-        "statics",
-        xml.to_str().unwrap(),
-        "--posture",
-        posture.to_str().unwrap(),
-    ]);
+    let o = statics(&xml, &posture);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let balls = report["ball_joint_torques"].as_object().unwrap();
@@ -97,13 +102,7 @@ fn robot_statics_reads_ball_quaternions_and_reports_their_torques() {
         ),
     ] {
         std::fs::write(&posture, bad).unwrap();
-        let o = postura(&[
-            "robot",
-            "statics",
-            xml.to_str().unwrap(),
-            "--posture",
-            posture.to_str().unwrap(),
-        ]);
+        let o = statics(&xml, &posture);
         assert_eq!(o.status.code(), Some(2));
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(needle), "{err}");

@@ -1452,6 +1452,14 @@ pub fn summarize(info: &RunInfo, records: &[SolveRecord]) -> Vec<BenchSummary> {
 /// (contacts, Hessian option) × fraction, the converged solves that do not verify, then
 /// the failure reasons (Table I) per Hessian option.
 pub fn table(summaries: &[BenchSummary]) -> String {
+    let mut s = success_table(summaries);
+    s.push_str(&failure_table(summaries));
+    s
+}
+
+/// The success rate (converged and verified) and median time per (contacts, Hessian
+/// option) × fraction, then the converged solves that do not verify.
+pub fn success_table(summaries: &[BenchSummary]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let mut fractions: Vec<f64> = Vec::new();
@@ -1505,6 +1513,14 @@ pub fn table(summaries: &[BenchSummary]) -> String {
             );
         }
     }
+    s
+}
+
+/// The failure reasons (Table I) per Hessian option: each status's share of the failed
+/// solves.
+fn failure_table(summaries: &[BenchSummary]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
     s.push_str("\nFailure reasons (Table I), share of the failed solves:\n");
     let mut by_h: Vec<(String, BTreeMap<String, usize>)> = Vec::new();
     for x in summaries {
@@ -1692,7 +1708,7 @@ impl BenchExport {
             configuration_layout: "[base translation (3, world), base rotation (9, column-major, base to world), joints (joint_names order)]".into(),
             joint_names: m.joints().iter().map(|j| j.name.clone()).collect(),
             reference_configuration: robot.reference.clone(),
-            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside friction pyramids (4 faces, coefficient friction) about the target rotation's z axis, the faces' first direction along the target rotation's x axis; grippers exert any force and couple; every listed self-collision pair of capsules (collision_capsules: segment a-b in the link frame swept by radius) is at least self_collision_margin apart. Every solve starts from the problem's initial_forces (N, world: 4 corner forces per sole, force and couple per gripper). Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the sum of the squared contact forces in N^2 (each corner force, gripper force and couple component); 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
+            description: "Find a configuration q (free-flyer) and contact wrenches such that: each contact frame (link frame translated by frame_offset) is at its target position and rotation; the robot is in static equilibrium under gravity (0, 0, -9.81) with torques within the URDF effort limits and joints within their limits; soles exert 4 corner forces (±a, ±b of the sole in the contact frame) inside the inscribed friction pyramids of 4 faces about the target rotation's z axis, faces along its x and y axes: friction cos(pi/4) f.z >= |f.x| and |f.y|; grippers exert any force and couple; every listed self-collision pair of capsules (collision_capsules: segment a-b in the link frame swept by radius) is at least self_collision_margin apart. Every solve starts from the problem's initial_forces (N, world: 4 corner forces per sole, force and couple per gripper). Cost 'posture': sum over joints of (q - reference)^2 plus 1e-5 times the sum of the squared contact forces in N^2 (each corner force, gripper force and couple component); 'none': no cost. Initial distance: |t0 - t*|^2 + |log(R*^T R0)|^2 + |q0 - q*|^2.".into(),
             seed: opts.seed,
             blend_half_sitting: opts.blend_half_sitting,
             friction: opts.friction,
@@ -1734,6 +1750,86 @@ impl BenchExport {
         }
         Ok(e)
     }
+}
+
+/// Checks records written by another solver for the problems of `export` (same layout as
+/// this benchmark's records, [`RecordedSolution`]) with this program's verifier and
+/// default tolerances: each record's `verified` and `failed_checks` are set from its
+/// `solution` (a record without one fails the `configuration` check). The solver's own
+/// `converged` is kept, so that a success means the same on both sides: converged and
+/// verified. `robot` is the export's robot, loaded by the caller.
+pub fn check_records(
+    robot: &BenchRobot,
+    export: &BenchExport,
+    records: &mut [SolveRecord],
+) -> Result<(), BenchError> {
+    let opts = export.options();
+    let mut built: BTreeMap<(usize, usize), PostureProblem> = BTreeMap::new();
+    for (line, r) in records.iter_mut().enumerate() {
+        let key = (r.contacts, r.problem);
+        let problem = match built.entry(key) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let p = export
+                    .problems
+                    .iter()
+                    .filter(|p| p.problem.contacts == r.contacts)
+                    .nth(r.problem)
+                    .ok_or_else(|| {
+                        invalid(
+                            format!("record {}", line + 1),
+                            format!(
+                                "problem {} with {} contacts is not in the export",
+                                r.problem, r.contacts
+                            ),
+                        )
+                    })?;
+                let settings = HessianOption::default().settings(opts.max_iterations);
+                let (problem, _) = build_problem(
+                    robot,
+                    &opts,
+                    p.problem.candidate,
+                    &p.problem.q_rand,
+                    &p.problem.targets,
+                    settings,
+                )?;
+                e.insert(problem)
+            }
+        };
+        let checked = match &r.solution {
+            None => Err("the record has no solution".to_string()),
+            Some(s) => problem
+                .point_with(
+                    &[&s.configuration],
+                    &s.contacts
+                        .iter()
+                        .map(|c| c.forces.clone())
+                        .collect::<Vec<_>>(),
+                )
+                .map_err(|e| e.to_string()),
+        };
+        match checked {
+            Ok(x) => {
+                let status = if r.converged {
+                    Status::Converged
+                } else {
+                    Status::MaxIterations
+                };
+                let sol = problem.solution_at(&x, status, &r.status);
+                let report = verify(&sol, &VerifyTolerances::default());
+                r.verified = report.passed();
+                r.failed_checks = report
+                    .failures()
+                    .map(|c| format!("{} {}", c.kind.as_str(), c.subject))
+                    .collect();
+            }
+            Err(message) => {
+                r.verified = false;
+                r.failed_checks = vec![format!("configuration solution: {message}")];
+            }
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------

@@ -294,6 +294,108 @@ impl PostureProblem {
             .collect()
     }
 
+    /// The point of the problem with the given robot configurations (one per robot, the
+    /// layout of [`RobotPosture::configuration`]) and contact forces (one per contact, the
+    /// layout of [`PostureProblem::contact_forces`]); every other variable keeps its
+    /// initial value. The numbers are written as given, neither projected nor clamped to
+    /// bounds, so that [`crate::verify()`] judges a point that another solver returned.
+    pub fn point_with(
+        &self,
+        configurations: &[&[f64]],
+        forces: &[Vec<f64>],
+    ) -> Result<Vec<f64>, PostureError> {
+        let count = |what: &str, given: usize, expected: usize| {
+            crate::problem::invalid(what, format!("{given} given, the problem has {expected}"))
+        };
+        if configurations.len() != self.spec.robots.len() {
+            return Err(count(
+                "configurations",
+                configurations.len(),
+                self.spec.robots.len(),
+            ));
+        }
+        if forces.len() != self.spec.contacts.len() {
+            return Err(count(
+                "contact forces",
+                forces.len(),
+                self.spec.contacts.len(),
+            ));
+        }
+        let mut x = self.problem.initial_point().to_vec();
+        let manifold = self.problem.manifold();
+        for (ri, cfg) in configurations.iter().enumerate() {
+            let rs = &self.spec.robots[ri];
+            if cfg.len() != rs.model.repr_size() {
+                return Err(count(
+                    &format!("robot '{}': configuration numbers", rs.name),
+                    cfg.len(),
+                    rs.model.repr_size(),
+                ));
+            }
+            let mut at = 0;
+            for v in &self.robot_vars[ri].vars {
+                let r = manifold.repr_range(v.0);
+                let n = r.len();
+                x[r].copy_from_slice(&cfg[at..at + n]);
+                at += n;
+            }
+        }
+        for (ci, (c, f)) in self.spec.contacts.iter().zip(forces).enumerate() {
+            let r = manifold.repr_range(self.force_vars[ci].0);
+            if f.len() != r.len() {
+                return Err(count(
+                    &format!("contact '{}': force numbers", c.name),
+                    f.len(),
+                    r.len(),
+                ));
+            }
+            let scale = self.spec.wrench_layout(c).scale;
+            for (xi, fi) in x[r].iter_mut().zip(f) {
+                *xi = fi / scale;
+            }
+        }
+        Ok(x)
+    }
+
+    /// The solution at a point `x` of the problem that this program's solver did not
+    /// return (e.g. from [`PostureProblem::point_with`]), with the status its solver
+    /// reported: cost, constraint values and their largest violation are evaluated at `x`;
+    /// iterations and KKT residuals are left at zero.
+    pub fn solution_at(&mut self, x: &[f64], status: Status, message: &str) -> PostureSolution {
+        let m = self.problem.constraint_rows();
+        let mut c = vec![f64::NAN; m];
+        let cost = self.problem.evaluate_values(x, &mut c);
+        let (lo, hi) = (self.problem.lower(), self.problem.upper());
+        let max_violation = c
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                if v.is_nan() {
+                    f64::INFINITY
+                } else {
+                    (lo[i] - v).max(v - hi[i]).max(0.0)
+                }
+            })
+            .fold(0.0, f64::max);
+        let r = SolveResult {
+            status,
+            message: message.to_string(),
+            x: x.to_vec(),
+            multipliers: vec![0.0; m],
+            cost,
+            constraint_values: c,
+            max_violation,
+            iterations: 0,
+            restoration_iterations: 0,
+            kkt: Default::default(),
+            log: Vec::new(),
+            iterates: Vec::new(),
+            stats: Default::default(),
+            failed_attempts: Vec::new(),
+        };
+        self.read_solution(&r, 0.0)
+    }
+
     /// Reads robots' postures, contact wrenches and the free objects' placements from a
     /// solver result.
     pub fn read_solution(&self, r: &SolveResult, time: f64) -> PostureSolution {

@@ -512,3 +512,159 @@ fn fallback_chains_rerun_only_failed_solves_and_count_every_attempt() {
     assert_eq!(chain.fallbacks, vec!["bfgs@rho=1000".to_string()]);
     assert_eq!(chain.rescued, chain.successes);
 }
+
+/// Another solver's records are judged by the verifier: Postura's own records check as
+/// they were recorded, and tampered answers fail the check that names what is wrong.
+#[test]
+fn peer_records_are_checked_by_the_verifier() {
+    let robot = humanoid();
+    let o = opts(21);
+    let fractions = [0.6];
+    let (problems, _) = generate_problems(&robot, &o, 3, 2, &|_| {}).unwrap();
+    let records = run_problems(
+        &robot,
+        &o,
+        &problems,
+        &fractions,
+        &[HessianOption::default()],
+        &|| {},
+    )
+    .unwrap();
+    assert!(records.iter().all(|r| r.success()));
+    let export = BenchExport::new(&robot, &o, &fractions, &problems).unwrap();
+    let blank = |r: &SolveRecord| SolveRecord {
+        hessian: "peer".into(),
+        verified: false,
+        failed_checks: vec!["stale".into()],
+        ..r.clone()
+    };
+    let mut peer: Vec<SolveRecord> = records.iter().map(blank).collect();
+    check_records(&robot, &export, &mut peer).unwrap();
+    for (a, b) in records.iter().zip(&peer) {
+        assert_eq!(a.verified, b.verified);
+        assert!(b.failed_checks.is_empty(), "{:?}", b.failed_checks);
+    }
+
+    let m = &robot.model;
+    let (_, upper) = m.joint_limits();
+    let fails = |mut r: SolveRecord, expected: &str| {
+        let mut one = [r.clone()];
+        check_records(&robot, &export, &mut one).unwrap();
+        r = one[0].clone();
+        assert!(!r.verified && !r.success(), "{expected}: verified");
+        assert!(
+            r.failed_checks.iter().any(|c| c.starts_with(expected)),
+            "{expected}: {:?}",
+            r.failed_checks
+        );
+    };
+    // A joint past its upper limit.
+    let mut r = blank(&records[0]);
+    let s = r.solution.as_mut().unwrap();
+    s.configuration[m.base_repr()] = upper[0] + 0.05;
+    fails(r, "joint_limits");
+    // The forces of every contact doubled: the weight is no longer balanced.
+    let mut r = blank(&records[0]);
+    for c in &mut r.solution.as_mut().unwrap().contacts {
+        c.forces.iter_mut().for_each(|f| *f *= 2.0);
+    }
+    fails(r, "equilibrium_force");
+    // A sole corner pushed sideways far outside its friction pyramid.
+    let mut r = blank(&records[1]);
+    r.solution.as_mut().unwrap().contacts[0].forces[0] += 1e3;
+    fails(r, "friction_cone");
+    // Wrong sizes and a missing solution fail the configuration check, without a panic.
+    let mut r = blank(&records[1]);
+    r.solution.as_mut().unwrap().contacts[2].forces.pop();
+    fails(r, "configuration");
+    let mut r = blank(&records[1]);
+    r.solution.as_mut().unwrap().configuration.pop();
+    fails(r, "configuration");
+    let mut r = blank(&records[1]);
+    r.solution = None;
+    fails(r, "configuration");
+    // A problem the export does not have is an error naming the record.
+    let mut r = [blank(&records[0])];
+    r[0].problem = 7;
+    let e = check_records(&robot, &export, &mut r)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("record 1") && e.contains("problem 7"), "{e}");
+}
+
+/// `bench check-postures` on the CLI: Postura's own records re-check with the same
+/// summary, and a bad line is an error naming the file and the line.
+#[test]
+fn check_postures_cli_rechecks_records_and_names_bad_lines() {
+    let bin = env!("CARGO_BIN_EXE_postura");
+    let dir = std::env::temp_dir().join(format!("postura_check_postures_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (export, records, checked) = (
+        dir.join("export.json"),
+        dir.join("records.jsonl"),
+        dir.join("checked.jsonl"),
+    );
+    let path = |p: &std::path::Path| p.to_string_lossy().into_owned();
+    let o = std::process::Command::new(bin)
+        .args([
+            "bench",
+            "postures",
+            "--robot",
+            "builtin:humanoid",
+            "--contacts",
+            "3",
+        ])
+        .args([
+            "--problems",
+            "2",
+            "--fractions",
+            "0.6",
+            "--seed",
+            "4",
+            "--threads",
+            "1",
+        ])
+        .args([
+            "--json",
+            "--export",
+            &path(&export),
+            "--records",
+            &path(&records),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run_summary: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().next().unwrap()).unwrap();
+    let o = std::process::Command::new(bin)
+        .args(["bench", "check-postures", "--export", &path(&export)])
+        .args([
+            "--records",
+            &path(&records),
+            "--out",
+            &path(&checked),
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let check_summary: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&o.stdout).lines().next().unwrap()).unwrap();
+    for key in ["successes", "converged", "problems", "median_time_s"] {
+        assert_eq!(run_summary[key], check_summary[key], "{key}");
+    }
+    assert_eq!(
+        std::fs::read_to_string(&checked).unwrap().lines().count(),
+        std::fs::read_to_string(&records).unwrap().lines().count()
+    );
+    std::fs::write(&records, "{\"contacts\": 3}\n").unwrap();
+    let o = std::process::Command::new(bin)
+        .args(["bench", "check-postures", "--export", &path(&export)])
+        .args(["--records", &path(&records)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("records.jsonl: line 1"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

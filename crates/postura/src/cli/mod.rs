@@ -2,6 +2,7 @@
 
 pub mod batch;
 mod batch_line;
+pub mod bench_check_postures;
 pub mod bench_cubes;
 pub mod bench_postures;
 pub mod bench_qp;
@@ -49,6 +50,9 @@ pub enum BenchCommand {
     Cubes(bench_cubes::CubesBenchArgs),
     /// Posture generator evaluation (paper Sec. VI-B, Fig. 9, Table I) on a humanoid.
     Postures(bench_postures::BenchPosturesArgs),
+    /// Another solver's answers to a `bench postures --export` file, checked with the
+    /// verifier and summarized like `bench postures`.
+    CheckPostures(bench_check_postures::CheckPosturesArgs),
 }
 
 /// Runs a parsed command line; the exit code says success (0) or failure.
@@ -57,6 +61,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Bench(BenchCommand::Qp(args)) => bench_qp::run(&args),
         Command::Bench(BenchCommand::Cubes(args)) => bench_cubes::run(&args),
         Command::Bench(BenchCommand::Postures(args)) => bench_postures::run(&args),
+        Command::Bench(BenchCommand::CheckPostures(args)) => bench_check_postures::run(&args),
         Command::Robot(cmd) => robot::run(cmd),
         Command::Nl(args) => nl::run(&args),
         Command::Solve(args) => solve::run(&args),

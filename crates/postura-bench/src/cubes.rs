@@ -324,6 +324,15 @@ pub enum Formulation {
 }
 
 impl Formulation {
+    /// Tangent variables of an instance with `n_cubes` cubes: per cube 3 + 3 (manifold)
+    /// or 3 + 4 (real), per pair of cubes 1 + 2 (manifold) or 1 + 3 (real).
+    pub fn tangent_size(&self, n_cubes: usize) -> usize {
+        let pairs = n_cubes * n_cubes.saturating_sub(1) / 2;
+        match self {
+            Self::Manifold => 6 * n_cubes + 3 * pairs,
+            Self::Real => 7 * n_cubes + 4 * pairs,
+        }
+    }
     /// Both formulations.
     pub const ALL: [Formulation; 2] = [Self::Manifold, Self::Real];
     /// Name used in files and on the command line.
@@ -1254,8 +1263,8 @@ pub struct BenchSummary {
     /// ([`postura_sqp::SqpSettings::initial_hessian_scale`]).
     #[serde(default = "unit_scale")]
     pub initial_hessian_scale: f64,
-    /// Whether the BFGS approximations had the eigenvalue floor
-    /// ([`postura_sqp::SqpSettings::regularize_bfgs`]).
+    /// Whether the BFGS approximations had the eigenvalue floor at this size
+    /// ([`postura_sqp::SqpSettings::floors_bfgs`]).
     #[serde(default = "yes")]
     pub regularize_bfgs: bool,
     /// Number of cubes.
@@ -1364,7 +1373,7 @@ pub fn summarize(
         hessian: settings.hessian_update.as_str().into(),
         hessian_mode: settings.hessian_mode.as_str().into(),
         initial_hessian_scale: settings.initial_hessian_scale,
-        regularize_bfgs: settings.regularize_bfgs,
+        regularize_bfgs: settings.floors_bfgs(formulation.tangent_size(n_cubes)),
         n_cubes,
         instances: k,
         success_rate: if k == 0 {

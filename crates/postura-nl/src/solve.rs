@@ -70,6 +70,10 @@ pub const OPTION_HELP: &[(&str, &str)] = &[
         "probes of a stationary point of the violation per restoration phase (default 2)",
     ),
     (
+        "bfgs_floor_max_size",
+        "the BFGS eigenvalue floor applies up to N tangent variables (default 150)",
+    ),
+    (
         "tol",
         "primal tolerance tau_P of the KKT test (default 1e-8)",
     ),
@@ -182,6 +186,7 @@ impl NlOptions {
             "max_restoration_iter" => s.max_restoration_iterations = int()?,
             "restoration_stall" => s.restoration_stall_window = int()?,
             "saddle_probes" => s.restoration_saddle_probes = int()?,
+            "bfgs_floor_max_size" => s.regularize_bfgs_max_size = int()?,
             "tol" => s.primal_tolerance = real()?,
             "dual_tol" => s.dual_tolerance = real()?,
             "hessian" => s.hessian_update = update()?,

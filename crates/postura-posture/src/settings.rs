@@ -89,6 +89,9 @@ impl PostureSettings {
             // seeds 1–12) and none on Talos, and cost 22% of the time on the G1 seed
             // with the most stalls (docs/benchmarks.md, AMPL `.nl` interface).
             restoration_saddle_probes: 0,
+            // The posture problems need the floor (G1 95% → 78% success without it);
+            // several robots and objects reach the size where the solver drops it.
+            regularize_bfgs_max_size: usize::MAX,
             ..SqpSettings::default()
         };
         s.qp.elastic_regularization = 0.1;

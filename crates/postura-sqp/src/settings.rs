@@ -124,6 +124,15 @@ pub struct SqpSettings {
     /// factorization are skipped. The posture generator keeps the floor, which its
     /// problems need.
     pub regularize_bfgs: bool,
+    /// The floor of [`SqpSettings::regularize_bfgs`] applies up to this many tangent
+    /// variables; beyond, grouped (self-scaled) BFGS carries its product-form inverse
+    /// factor as with `regularize_bfgs` off. The floor's symmetric indefinite
+    /// factorization and the QP's Cholesky factorization and triangular inverse are
+    /// O(n³) per iteration, and past this size they cost more than the conditioning
+    /// they buy (cube stacking, n = 10 … 20 cubes, 195 … 690 tangent variables: the same
+    /// iterations and success, about 1.5× faster; docs/benchmarks.md). Default 150;
+    /// `usize::MAX` keeps the floor at every size, as the posture generator does.
+    pub regularize_bfgs_max_size: usize,
     /// Second-order correction in the main phase (Sec. III-C), default off.
     pub soc_in_main_phase: bool,
     /// Second-order correction in restoration, default on.
@@ -193,6 +202,15 @@ impl SqpSettings {
     }
 }
 
+impl SqpSettings {
+    /// Whether grouped (self-scaled) BFGS gets the μ_min floor on a problem with
+    /// `tangent_size` tangent variables: [`SqpSettings::regularize_bfgs`] and at most
+    /// [`SqpSettings::regularize_bfgs_max_size`] of them.
+    pub fn floors_bfgs(&self, tangent_size: usize) -> bool {
+        self.regularize_bfgs && tangent_size <= self.regularize_bfgs_max_size
+    }
+}
+
 impl Default for SqpSettings {
     fn default() -> Self {
         Self {
@@ -216,6 +234,7 @@ impl Default for SqpSettings {
             restoration_mu_min: 1e-6,
             initial_hessian_scale: 1.0,
             regularize_bfgs: true,
+            regularize_bfgs_max_size: 150,
             soc_in_main_phase: false,
             soc_in_restoration: true,
             resume_restoration: false,

@@ -399,6 +399,39 @@ fn bfgs_without_the_floor_reaches_the_same_optima() {
 }
 
 #[test]
+fn the_bfgs_floor_stops_at_its_size_limit() {
+    // Beyond `regularize_bfgs_max_size` tangent variables the solve is exactly the one
+    // without the floor; at or below it, exactly the one with it.
+    let run = |regularize_bfgs: bool, max_size: usize, p: &Hs| {
+        let mut problem = build_hs(p);
+        let s = SqpSettings {
+            regularize_bfgs,
+            regularize_bfgs_max_size: max_size,
+            ..SqpSettings::default()
+        };
+        SqpSolver::new(s).solve(&mut problem)
+    };
+    assert_eq!(SqpSettings::default().regularize_bfgs_max_size, 150);
+    let mut differ = 0;
+    for p in hock_schittkowski() {
+        let n = p.x0.len();
+        let floor = run(true, usize::MAX, &p);
+        let none = run(false, usize::MAX, &p);
+        let above = run(true, n - 1, &p);
+        let at = run(true, n, &p);
+        let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&above.x), bits(&none.x), "{}", p.name);
+        assert_eq!(above.iterations, none.iterations, "{}", p.name);
+        assert_eq!(bits(&at.x), bits(&floor.x), "{}", p.name);
+        assert_eq!(at.iterations, floor.iterations, "{}", p.name);
+        differ += usize::from(bits(&floor.x) != bits(&none.x));
+    }
+    // The two paths are different computations (on most of these small problems the
+    // floor never binds and both end at the same point).
+    assert!(differ > 0, "{differ}");
+}
+
+#[test]
 fn initial_curvature_is_checked_and_starts_quasi_newton_at_the_given_scale() {
     let mut b = ProblemBuilder::new();
     let x = b.add_variable("x", make::real(2), &[0.0, 0.0]).unwrap();

@@ -74,6 +74,9 @@ fn solver_settings(
     if let Some(b) = s.regularize_bfgs {
         out.regularize_bfgs = b;
     }
+    if let Some(v) = s.regularize_bfgs_max_size {
+        out.regularize_bfgs_max_size = v;
+    }
     if let Some(b) = s.record_iterates {
         out.record_iterates = b;
     }

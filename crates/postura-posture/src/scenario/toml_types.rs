@@ -45,6 +45,7 @@ pub(super) struct SolverToml {
     pub(super) resume_restoration: Option<bool>,
     pub(super) cautious_growth: Option<bool>,
     pub(super) regularize_bfgs: Option<bool>,
+    pub(super) regularize_bfgs_max_size: Option<usize>,
     pub(super) record_iterates: Option<bool>,
     pub(super) elastic_regularization: Option<f64>,
     pub(super) mu_min: Option<f64>,

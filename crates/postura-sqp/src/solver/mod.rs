@@ -228,7 +228,9 @@ impl SqpSolver {
                 kind,
                 mode,
                 scale: self.settings.initial_hessian_scale,
-                keep_inverse: !self.settings.regularize_bfgs,
+                keep_inverse: !self
+                    .settings
+                    .floors_bfgs(postura_manifold::Manifold::tangent_size(problem.manifold())),
             },
             problem.initial_curvature(),
             &TermStructure {

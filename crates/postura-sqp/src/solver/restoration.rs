@@ -386,7 +386,7 @@ impl SqpSolver {
                 kind: set.restoration_hessian_update,
                 mode: set.restoration_hessian_mode,
                 scale: set.initial_hessian_scale,
-                keep_inverse: !set.regularize_bfgs,
+                keep_inverse: !set.floors_bfgs(postura_manifold::Manifold::tangent_size(man)),
             },
             problem.initial_curvature(),
             &TermStructure {

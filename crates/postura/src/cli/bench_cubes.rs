@@ -55,12 +55,16 @@ pub struct CubesBenchArgs {
     /// Scale of the initial quasi-Newton approximation (the solver's default is 1).
     #[arg(long, value_parser = parse_positive, allow_hyphen_values = true)]
     pub initial_hessian_scale: Option<f64>,
-    /// Write every instance's final point here (one file, formulation and update only).
     /// Turn off the μ_min eigenvalue floor on the (positive definite) BFGS approximations
     /// (`SqpSettings::regularize_bfgs`): grouped BFGS then keeps an inverse factor by
     /// product-form updates and nothing is factorized per iteration.
     #[arg(long)]
     pub no_regularize_bfgs: bool,
+    /// The floor applies up to this many tangent variables
+    /// (`SqpSettings::regularize_bfgs_max_size`, default the solver's: 150).
+    #[arg(long)]
+    pub regularize_bfgs_max_size: Option<usize>,
+    /// Write every instance's final point here (one file, formulation and update only).
     #[arg(long)]
     pub solutions: Option<PathBuf>,
     /// Draw Fig. 8 (iterations, total time, time per iteration and success against n) as a PNG.
@@ -311,6 +315,9 @@ pub fn run(args: &CubesBenchArgs) -> anyhow::Result<ExitCode> {
                     settings.initial_hessian_scale = h;
                 }
                 settings.regularize_bfgs = !args.no_regularize_bfgs;
+                if let Some(v) = args.regularize_bfgs_max_size {
+                    settings.regularize_bfgs_max_size = v;
+                }
                 let outcomes = run_set(&set, formulation, &settings, &indices)?;
                 let summary = cubes::summarize(set.n_cubes, formulation, &settings, &outcomes);
                 {

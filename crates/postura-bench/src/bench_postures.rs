@@ -1121,6 +1121,16 @@ impl SolveRecord {
     }
 }
 
+/// Writes records as JSON lines (docs/formats.md, "Posture benchmark records").
+pub fn write_records(path: &Path, records: &[SolveRecord]) -> std::io::Result<()> {
+    let mut text = String::new();
+    for r in records {
+        text.push_str(&serde_json::to_string(r).map_err(std::io::Error::other)?);
+        text.push('\n');
+    }
+    std::fs::write(path, text)
+}
+
 /// The final point of a solve (docs/formats.md, "Posture benchmark records").
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct RecordedSolution {

@@ -10,7 +10,8 @@
 
 use anyhow::{bail, Context};
 use postura_bench::bench_postures::{
-    check_records, success_table, summarize, BenchExport, BenchRobot, RunInfo, SolveRecord,
+    check_records, success_table, summarize, write_records, BenchExport, BenchRobot, RunInfo,
+    SolveRecord,
 };
 use std::io::Write;
 use std::path::PathBuf;
@@ -126,12 +127,7 @@ pub fn run(args: &CheckPosturesArgs) -> anyhow::Result<ExitCode> {
         print!("{}", failures(&records));
     }
     if let Some(path) = &args.out {
-        let mut text = String::new();
-        for r in &records {
-            text.push_str(&serde_json::to_string(r)?);
-            text.push('\n');
-        }
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        write_records(path, &records).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -12,8 +12,8 @@
 
 use anyhow::{bail, Context};
 use postura_bench::bench_postures::{
-    generate_problems, plot_fig9, run_problems, summarize, table, BenchExport, BenchOptions,
-    BenchRobot, CostChoice, Effectors, HessianOption, RunInfo, DEFAULT_ACTIVATION,
+    generate_problems, plot_fig9, run_problems, summarize, table, write_records, BenchExport,
+    BenchOptions, BenchRobot, CostChoice, Effectors, HessianOption, RunInfo, DEFAULT_ACTIVATION,
 };
 use postura_posture::EquilibriumForm;
 use std::io::Write;
@@ -307,12 +307,7 @@ pub fn run(args: &BenchPosturesArgs) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.records {
-        let mut text = String::new();
-        for r in &all_records {
-            text.push_str(&serde_json::to_string(r)?);
-            text.push('\n');
-        }
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))?;
+        write_records(path, &all_records).with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &args.plot {
         let title = format!(

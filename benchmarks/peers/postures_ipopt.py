@@ -101,6 +101,7 @@ class Robot:
             raise SystemExit(f"{path}: expected one root link, found {roots}")
         self.root = roots[0]
         self.index = {n: i for i, n in enumerate(joint_names)}
+        self.joints_by_name = {j["name"]: j for j in self.joints.values()}
         for child, j in self.joints.items():
             if j["type"] in ("revolute", "continuous", "prismatic"):
                 if j["name"] not in self.index:
@@ -372,7 +373,6 @@ def main():
     with open(args.export) as fh:
         export = json.load(fh)
     robot = Robot(export["source"], export["joint_names"])
-    robot.joints_by_name = {j["name"]: j for j in robot.joints.values()}
     nq = len(export["joint_names"])
     keep_c = {int(c) for c in args.contacts.split(",")} if args.contacts else None
     keep_f = [float(f) for f in args.fractions.split(",")] if args.fractions else None

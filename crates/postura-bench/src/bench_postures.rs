@@ -1813,7 +1813,7 @@ pub fn check_records(
                     &[&s.configuration],
                     &s.contacts
                         .iter()
-                        .map(|c| c.forces.clone())
+                        .map(|c| c.forces.as_slice())
                         .collect::<Vec<_>>(),
                 )
                 .map_err(|e| e.to_string()),

@@ -302,7 +302,7 @@ impl PostureProblem {
     pub fn point_with(
         &self,
         configurations: &[&[f64]],
-        forces: &[Vec<f64>],
+        forces: &[&[f64]],
     ) -> Result<Vec<f64>, PostureError> {
         let count = |what: &str, given: usize, expected: usize| {
             crate::problem::invalid(what, format!("{given} given, the problem has {expected}"))
@@ -350,7 +350,7 @@ impl PostureProblem {
                 ));
             }
             let scale = self.spec.wrench_layout(c).scale;
-            for (xi, fi) in x[r].iter_mut().zip(f) {
+            for (xi, fi) in x[r].iter_mut().zip(f.iter()) {
                 *xi = fi / scale;
             }
         }

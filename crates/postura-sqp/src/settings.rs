@@ -200,9 +200,7 @@ impl SqpSettings {
         }
         Ok(())
     }
-}
 
-impl SqpSettings {
     /// Whether grouped (self-scaled) BFGS gets the μ_min floor on a problem with
     /// `tangent_size` tangent variables: [`SqpSettings::regularize_bfgs`] and at most
     /// [`SqpSettings::regularize_bfgs_max_size`] of them.

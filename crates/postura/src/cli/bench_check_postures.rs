@@ -69,6 +69,7 @@ fn failures(records: &[SolveRecord]) -> String {
                 .iter()
                 .map(|c| c.split(' ').next().unwrap_or(""))
                 .collect();
+            kinds.sort_unstable();
             kinds.dedup();
             *reasons
                 .entry(format!("converged, failed {}", kinds.join("+")))
